@@ -1,0 +1,1 @@
+"""Peer-engine drivers (SPlisHSPlasH, ...) for benchmarks."""

@@ -1,0 +1,300 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Solid boundaries without boundary particles (thesis eq. 86-94, sec. 6.2).
+
+Every Newton shape that collides with particles (``ShapeFlags.COLLIDE_PARTICLES``) is seen by the
+particle solvers through its signed distance, evaluated on the fly with Newton's analytic SDF
+functions (:mod:`newton.geometry`) or a :class:`warp.Mesh` closest-point query. Nothing is
+precomputed per body: static, kinematic and dynamic shapes all go through :func:`shape_query`, which
+reads the body pose and twist of the state being stepped.
+
+The *semi-analytic* part is :func:`prototype_tables`: the neighbourhood of a particle with a full
+lattice of neighbours (the "prototype particle" of eq. 85) is summed once, and so is the part of it
+that lies behind a planar wall at distance ``d``. A solver looks those sums up per particle and wall
+distance instead of sampling the solid with particles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+from newton import GeoType
+from newton.geometry import sdf_box, sdf_capsule, sdf_cone, sdf_cylinder, sdf_plane, sdf_sphere
+
+from .kernels import pair_weight_np
+
+__all__ = [
+    "TABLE_SIZE",
+    "ShapeSet",
+    "build_shape_set",
+    "prototype_tables",
+    "shape_query",
+    "table_lookup",
+]
+
+TABLE_SIZE = 64
+"""Number of samples of the wall tables over ``d in [0, h]``."""
+
+_AXIS_Z = 2  # Newton capsules, cylinders and cones are authored along local +Z
+
+
+@wp.struct
+class ShapeSet:
+    """Device view of the shapes that particles collide with (indices into the model's shape arrays)."""
+
+    count: int
+    ids: wp.array[int]
+    type: wp.array[int]
+    body: wp.array[int]
+    xform: wp.array[wp.transform]
+    scale: wp.array[wp.vec3]
+    source: wp.array[wp.uint64]
+    world: wp.array[int]
+    bound: wp.array[float]  # bounding radius in the shape frame [m]; < 0 means unbounded (planes)
+    body_q: wp.array[wp.transform]
+    body_qd: wp.array[wp.spatial_vector]
+    body_com: wp.array[wp.vec3]
+
+
+_SUPPORTED = {
+    int(GeoType.PLANE): "PLANE",
+    int(GeoType.SPHERE): "SPHERE",
+    int(GeoType.CAPSULE): "CAPSULE",
+    int(GeoType.ELLIPSOID): "ELLIPSOID",
+    int(GeoType.CYLINDER): "CYLINDER",
+    int(GeoType.BOX): "BOX",
+    int(GeoType.MESH): "MESH",
+    int(GeoType.CONE): "CONE",
+    int(GeoType.CONVEX_MESH): "CONVEX_MESH",
+}
+
+
+def _shape_bound(model, s: int, geo_type: int, scale: np.ndarray) -> float:
+    if geo_type == int(GeoType.PLANE):
+        if scale[0] > 0.0 and scale[1] > 0.0:
+            return float(0.5 * math.hypot(scale[0], scale[1]))
+        return -1.0
+    if geo_type == int(GeoType.SPHERE):
+        return float(scale[0])
+    if geo_type in (int(GeoType.CAPSULE),):
+        return float(scale[0] + scale[1])
+    if geo_type in (int(GeoType.CYLINDER), int(GeoType.CONE)):
+        return float(math.hypot(scale[0], scale[1]))
+    if geo_type in (int(GeoType.BOX), int(GeoType.ELLIPSOID)):
+        return float(np.linalg.norm(scale[:3]))
+    src = model.shape_source[s]
+    pts = np.asarray(getattr(src, "vertices", np.zeros((1, 3))), dtype=np.float64)
+    return float(np.max(np.linalg.norm(pts * np.abs(scale[None, :3]), axis=1))) if len(pts) else 0.0
+
+
+def build_shape_set(model, *, solver_name: str) -> tuple[ShapeSet, list[int]]:
+    """Collect the particle-colliding shapes of ``model`` into a :class:`ShapeSet`.
+
+    Raises:
+        ValueError: for a colliding shape type the particle solvers cannot represent (e.g. heightfields),
+            naming the shape.
+    """
+    from newton import ShapeFlags
+
+    device = model.device
+    ids: list[int] = []
+    bounds: list[float] = []
+    if model.shape_count:
+        types = model.shape_type.numpy()
+        flags = model.shape_flags.numpy()
+        scales = model.shape_scale.numpy()
+        labels = getattr(model, "shape_label", None)
+        for s in range(model.shape_count):
+            if not (int(flags[s]) & int(ShapeFlags.COLLIDE_PARTICLES)):
+                continue
+            t = int(types[s])
+            if t not in _SUPPORTED:
+                name = labels[s] if labels is not None and s < len(labels) else f"#{s}"
+                raise ValueError(
+                    f"{solver_name}: shape {name!r} has type {GeoType(t).name}, which fluid boundaries do not "
+                    f"support (supported: {', '.join(sorted(set(_SUPPORTED.values())))}). Clear its "
+                    "COLLIDE_PARTICLES flag or use a mesh."
+                )
+            ids.append(s)
+            bounds.append(_shape_bound(model, s, t, scales[s]))
+    ss = ShapeSet()
+    ss.count = len(ids)
+    ss.ids = wp.array(ids if ids else [0], dtype=int, device=device)
+    ss.bound = wp.array(bounds if bounds else [0.0], dtype=float, device=device)
+    if model.shape_count:
+        ss.type = model.shape_type
+        ss.body = model.shape_body
+        ss.xform = model.shape_transform
+        ss.scale = model.shape_scale
+        ss.source = model.shape_source_ptr
+        ss.world = model.shape_world
+    else:
+        ss.type = wp.zeros(1, dtype=int, device=device)
+        ss.body = wp.full(1, -1, dtype=int, device=device)
+        ss.xform = wp.zeros(1, dtype=wp.transform, device=device)
+        ss.scale = wp.zeros(1, dtype=wp.vec3, device=device)
+        ss.source = wp.zeros(1, dtype=wp.uint64, device=device)
+        ss.world = wp.zeros(1, dtype=int, device=device)
+    empty_q = wp.zeros(1, dtype=wp.transform, device=device)
+    ss.body_q = empty_q
+    ss.body_qd = wp.zeros(1, dtype=wp.spatial_vector, device=device)
+    ss.body_com = model.body_com if model.body_count else wp.zeros(1, dtype=wp.vec3, device=device)
+    return ss, ids
+
+
+@wp.func
+def _sdf_analytic(geo_type: int, scale: wp.vec3, p: wp.vec3) -> float:
+    if geo_type == GeoType.SPHERE:
+        return sdf_sphere(p, scale[0])
+    if geo_type == GeoType.BOX:
+        return sdf_box(p, scale[0], scale[1], scale[2])
+    if geo_type == GeoType.CAPSULE:
+        return sdf_capsule(p, scale[0], scale[1], _AXIS_Z)
+    if geo_type == GeoType.CYLINDER:
+        return sdf_cylinder(p, scale[0], scale[1], _AXIS_Z, -1.0, scale[2])
+    if geo_type == GeoType.CONE:
+        return sdf_cone(p, scale[0], scale[1], _AXIS_Z)
+    if geo_type == GeoType.ELLIPSOID:
+        # scaled-sphere bound: exact on the surface, conservative elsewhere
+        k = wp.min(wp.min(scale[0], scale[1]), scale[2])
+        q = wp.vec3(p[0] / scale[0], p[1] / scale[1], p[2] / scale[2])
+        return (wp.length(q) - 1.0) * k
+    if geo_type == GeoType.PLANE:
+        return sdf_plane(p, scale[0] * 0.5, scale[1] * 0.5)
+    return 1.0e10
+
+
+@wp.func
+def shape_query(shapes: ShapeSet, k: int, x: wp.vec3, world: int, max_dist: float, eps: float):
+    """Distance, outward normal and velocity of the ``k``-th colliding shape seen from point ``x``.
+
+    Args:
+        shapes: the colliding shapes and the body state they move with.
+        k: index into ``shapes.ids``.
+        x [m]: query point (world frame).
+        world: world index of the querying particle (-1: global).
+        max_dist [m]: shapes farther than this are reported as a miss.
+        eps [m]: finite-difference step for analytic normals.
+
+    Returns:
+        ``(hit, d, n, v)``: ``hit`` 1 when the shape is within ``max_dist``; ``d`` [m] signed distance
+        (negative inside the solid); ``n`` unit normal pointing out of the solid (world); ``v`` [m/s]
+        velocity of the solid's closest surface point (world).
+    """
+    s = shapes.ids[k]
+    n = wp.vec3(0.0, 0.0, 1.0)
+    v = wp.vec3(0.0)
+    sw = shapes.world[s]
+    if sw != -1 and world != -1 and sw != world:
+        return 0, 1.0e10, n, v
+    b = shapes.body[s]
+    X = shapes.xform[s]
+    if b >= 0:
+        X = wp.transform_multiply(shapes.body_q[b], X)
+    xl = wp.transform_point(wp.transform_inverse(X), x)
+    bound = shapes.bound[k]
+    if bound >= 0.0 and wp.length(xl) > bound + max_dist:
+        return 0, 1.0e10, n, v
+    t = shapes.type[s]
+    sc = shapes.scale[s]
+    d = float(1.0e10)
+    nl = wp.vec3(0.0, 0.0, 1.0)
+    if t == GeoType.MESH or t == GeoType.CONVEX_MESH:
+        mid = shapes.source[s]
+        inv = wp.vec3(1.0 / sc[0], 1.0 / sc[1], 1.0 / sc[2])
+        smin = wp.min(wp.min(wp.abs(sc[0]), wp.abs(sc[1])), wp.abs(sc[2]))
+        q = wp.mesh_query_point_sign_normal(mid, wp.cw_mul(xl, inv), max_dist / smin + eps)
+        if not q.result:
+            return 0, 1.0e10, n, v
+        cp = wp.cw_mul(wp.mesh_eval_position(mid, q.face, q.u, q.v), sc)
+        delta = xl - cp
+        dl = wp.length(delta)
+        d = dl * q.sign
+        if dl > 1.0e-12:
+            nl = delta / dl * q.sign
+        else:
+            fn = wp.mesh_eval_face_normal(mid, q.face)
+            nl = wp.normalize(wp.cw_mul(fn, inv))
+    elif t == GeoType.PLANE and (sc[0] <= 0.0 or sc[1] <= 0.0):
+        d = xl[2]
+    else:
+        d = _sdf_analytic(t, sc, xl)
+        if d > max_dist:
+            return 0, d, n, v
+        ex = wp.vec3(eps, 0.0, 0.0)
+        ey = wp.vec3(0.0, eps, 0.0)
+        ez = wp.vec3(0.0, 0.0, eps)
+        g = wp.vec3(
+            _sdf_analytic(t, sc, xl + ex) - _sdf_analytic(t, sc, xl - ex),
+            _sdf_analytic(t, sc, xl + ey) - _sdf_analytic(t, sc, xl - ey),
+            _sdf_analytic(t, sc, xl + ez) - _sdf_analytic(t, sc, xl - ez),
+        )
+        gl = wp.length(g)
+        if gl > 1.0e-20:
+            nl = g / gl
+    if d > max_dist:
+        return 0, d, n, v
+    n = wp.transform_vector(X, nl)
+    if b >= 0:
+        qd = shapes.body_qd[b]
+        com = wp.transform_point(shapes.body_q[b], shapes.body_com[b])
+        cp_w = x - d * n
+        v = wp.spatial_top(qd) + wp.cross(wp.spatial_bottom(qd), cp_w - com)
+    return 1, d, n, v
+
+
+@wp.func
+def table_lookup(table: wp.array[wp.vec4], d: float, h: float) -> wp.vec4:
+    """Linear interpolation of a wall table (see :func:`prototype_tables`) at wall distance ``d`` [m]."""
+    if d >= h:
+        return wp.vec4(0.0)
+    n = table.shape[0]
+    u = wp.max(d, 0.0) / h * float(n - 1)
+    i = wp.min(int(u), n - 2)
+    f = u - float(i)
+    return table[i] * (1.0 - f) + table[i + 1] * f
+
+
+def prototype_tables(spacing: float, h: float, dim: int, size: int = TABLE_SIZE):
+    """Neighbourhood sums of the full-neighbourhood prototype particle (thesis eq. 85, 88).
+
+    The prototype sits on a regular lattice of spacing ``spacing`` (the lattice the authoring helpers
+    sample). With ``w = W(r)`` (:func:`~newton_nonlocal.core.kernels.cubic_kernel_np`):
+
+    - ``alpha0 = sum_j w``, ``A0 = sum_j w / r^2``, ``w0 = W(0)``;
+    - the wall table, for a planar solid at distance ``d`` (normal ``n`` from the solid to the particle)
+      holds the part of the neighbourhood inside the solid: ``alpha_s(d) = sum w``,
+      ``A_s(d) = sum w / r^2``, ``g_s(d) = sum w (-y.n) / r^2`` (so that the missing gradient sum is
+      ``S_s = -n g_s``) and ``m_s(d) = sum w (y.n)^2 / r^2`` (the normal-normal moment of the missing pairs). The step functions of ``d`` are averaged over one spacing, which makes them
+      continuous and exact for a wall one half spacing from a lattice layer.
+
+    Returns:
+        ``(alpha0, A0, w0, table)`` with ``table`` of shape ``(size, 4)`` (float64) sampled at
+        ``d = linspace(0, h, size)``.
+    """
+    m = int(math.ceil(h / spacing)) + 1
+    r1 = np.arange(-m, m + 1, dtype=np.float64) * spacing
+    if dim == 3:
+        g = np.stack(np.meshgrid(r1, r1, r1, indexing="ij"), axis=-1).reshape(-1, 3)
+    else:
+        g = np.stack(np.meshgrid(r1, r1, indexing="ij"), axis=-1).reshape(-1, 2)
+    r = np.linalg.norm(g, axis=1)
+    keep = (r > 1e-12) & (r < h)
+    g, r = g[keep], r[keep]
+    w = pair_weight_np(r, h, dim)
+    alpha0 = float(np.sum(w))
+    A0 = float(np.sum(w / r**2))
+    w0 = float(pair_weight_np(np.array([0.0]), h, dim)[0])
+    yn = g[:, -1]  # component along the wall normal
+    ds = np.linspace(0.0, h, size)
+    sub = (np.arange(64) + 0.5) / 64.0 - 0.5
+    table = np.zeros((size, 4))
+    for k, d in enumerate(ds):
+        acc = np.zeros(4)
+        for u in d + sub * spacing:
+            inside = yn < -u
+            wi, ri, yi = w[inside], r[inside], yn[inside]
+            acc += (np.sum(wi), np.sum(wi / ri**2), np.sum(wi * -yi / ri**2), np.sum(wi * yi**2 / ri**2))
+        table[k] = acc / len(sub)
+    return alpha0, A0, w0, table

@@ -1,0 +1,527 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Warp kernels of :class:`SolverNonlocalSPH` (thesis ch. 4.3, eq. 79-94).
+
+Notation (per fluid particle ``i``, neighbours ``j`` within the support ``h``):
+
+- ``w_ij = -r W'(r_ij)`` the symmetric pair weight (:func:`~newton_nonlocal.core.kernels.pair_weight`), ``n_ij = (x_j - x_i) / r_ij``;
+- ``alpha_b = sum_j w_ij``, ``A_b = sum_j w_ij / r_ij^2``, ``S_b = sum_j w_ij n_ij / r_ij`` over fluid
+  neighbours; the solid parts ``alpha_s, A_s, S_s = -n g_s`` come from the prototype wall tables
+  (:func:`~newton_nonlocal.core.boundary.prototype_tables`) at each nearby shape's distance;
+- ``alpha_hat = max(alpha_0, alpha_b)`` (eq. 85, 88); ``a_i = max(0, A_0 - A_b - A_s)`` is the part of the
+  prototype neighbourhood missing to *air* (Dirichlet p = 0, eq. 84); solid-missing pairs are Neumann;
+- ``b_i = 1 / (rho_i alpha_hat_i)``.
+
+The unknown is ``s = p dt^2`` [Pa s^2 = kg/m], which makes the operator independent of ``dt``:
+
+    sum_j (b_i + b_j) w_ij / r_ij^2 (s_i - s_j) + a_i b_i s_i = e_i / dim - dt D_i(v*)
+
+with the pair divergence (eq. 92, rewritten for one-sided solid pairs; see solver docs)
+
+    D_i(v) = sum_j (v_j - v_i) . n_ij w_ij / (alpha_hat_j r_ij) + sum_solids min(0, (v_i - v_s) . n) g_s / alpha_hat_i
+
+and ``e_i = max(rho_i / rho0_i - 1, 0)`` the compression to remove (``D`` measures ``div v / dim``).
+The sign convention (expansion -> negative pressure) is derived from the minimisation (81); the thesis'
+printed eq. (83) has the opposite sign of ``n_ij``.
+"""
+
+import warp as wp
+
+from ...core.boundary import ShapeSet, shape_query, table_lookup
+from ...core.kernels import cubic_kernel_derivative, pair_weight
+
+PARTICLE_ACTIVE = wp.constant(1)
+
+
+@wp.struct
+class Prototype:
+    """Full-neighbourhood prototype sums (eq. 85) and the kernel set-up."""
+
+    h: float  # support radius [m]
+    dx: float  # particle spacing [m]
+    dim: int
+    alpha0: float
+    A0: float
+    w0: float
+    table: wp.array[wp.vec4]  # wall table (alpha_s, A_s, g_s, m_s) over d in [0, h]
+    eps: float  # finite-difference step for shape normals [m]
+
+
+@wp.kernel
+def mark_fluid(
+    material: wp.array[wp.int32],
+    flags: wp.array[wp.int32],
+    inv_mass: wp.array[float],
+    active: wp.array[wp.int32],
+):
+    i = wp.tid()
+    a = 0
+    if material[i] >= 0 and (flags[i] & PARTICLE_ACTIVE) != 0 and inv_mass[i] > 0.0:
+        a = 1
+    active[i] = a
+
+
+@wp.kernel
+def init_frame(dt: float, timer: wp.array[float], counters: wp.array[wp.int32]):
+    """timer = [remaining, dt_substep, frame dt]; counters = [substeps taken]."""
+    timer[0] = dt
+    timer[1] = 0.0
+    timer[2] = dt
+    counters[0] = 0
+
+
+@wp.kernel
+def speed_max(v: wp.array[wp.vec3], active: wp.array[wp.int32], out: wp.array[float]):
+    i = wp.tid()
+    if active[i] != 0:
+        wp.atomic_max(out, 0, wp.length(v[i]))
+
+
+@wp.kernel
+def choose_substep(
+    vmax: wp.array[float],
+    cfl: float,
+    dx: float,
+    g_mag: float,
+    nu_max: float,
+    max_substeps: int,
+    timer: wp.array[float],
+    counters: wp.array[wp.int32],
+    stats: wp.array[float],
+):
+    """CFL-limited substep that divides the remaining frame time evenly; capped at ``max_substeps``."""
+    u = vmax[0] + wp.sqrt(g_mag * dx)
+    dt_lim = cfl * dx / wp.max(u, 1.0e-9)
+    if nu_max > 0.0:
+        dt_lim = wp.min(dt_lim, 0.1 * dx * dx / nu_max)
+    rem = timer[0]
+    left = wp.max(max_substeps - counters[0], 1)
+    n = wp.min(wp.max(int(wp.ceil(rem / dt_lim - 1.0e-4)), 1), left)
+    dt = rem / float(n)
+    timer[1] = dt
+    # stats[2]: largest CFL number used (|v|max dt / dx) this frame
+    wp.atomic_max(stats, 2, vmax[0] * dt / dx)
+    vmax[0] = 0.0
+
+
+@wp.kernel
+def finish_substep(max_substeps: int, timer: wp.array[float], counters: wp.array[wp.int32], stats: wp.array[float]):
+    rem = timer[0] - timer[1]
+    if rem < 1.0e-7 * timer[2]:
+        rem = 0.0
+    timer[0] = rem
+    c = counters[0] + 1
+    counters[0] = c
+    stats[0] = float(c)
+
+
+@wp.kernel
+def external_forces(
+    v: wp.array[wp.vec3],
+    f: wp.array[wp.vec3],
+    inv_mass: wp.array[float],
+    world: wp.array[wp.int32],
+    gravity: wp.array[wp.vec3],
+    active: wp.array[wp.int32],
+    timer: wp.array[float],
+    v_star: wp.array[wp.vec3],
+):
+    """v* = v + dt (g_world + f / m)."""
+    i = wp.tid()
+    if active[i] == 0:
+        v_star[i] = v[i]
+        return
+    dt = timer[1]
+    v_star[i] = v[i] + dt * (gravity[world[i]] + f[i] * inv_mass[i])
+
+
+@wp.kernel
+def viscosity_forces(
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    nbr: wp.array[wp.int32],
+    nbr_n: wp.array[wp.int32],
+    capacity: int,
+    active: wp.array[wp.int32],
+    material: wp.array[wp.int32],
+    mat_viscosity: wp.array[float],
+    mass: wp.array[float],
+    proto: Prototype,
+    timer: wp.array[float],
+    v_star: wp.array[wp.vec3],
+):
+    """Explicit Laplacian viscosity as antisymmetric pair forces (Monaghan 1997 / Morris 1997 form).
+
+    ``F_ij = 2 (dim + 2) V^2 mu_ij (v_ij . x_ij) / (r^2 + 0.01 h^2) grad W_ij`` with ``V = dx^dim`` and the
+    arithmetic-mean viscosity; ``F_ji = -F_ij``, so linear momentum is conserved to round-off.
+    """
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    mu_i = mat_viscosity[material[i]]
+    xi = x[i]
+    vi = v[i]
+    h = proto.h
+    V = wp.pow(proto.dx, float(proto.dim))
+    acc = wp.vec3(0.0)
+    for k in range(nbr_n[i]):
+        j = nbr[i * capacity + k]
+        mu = 0.5 * (mu_i + mat_viscosity[material[j]])
+        if mu <= 0.0:
+            continue
+        xij = xi - x[j]
+        r = wp.length(xij)
+        if r < 1.0e-12:
+            continue
+        gw = cubic_kernel_derivative(r, h, proto.dim) * xij / r
+        acc += (2.0 * float(proto.dim + 2) * V * V * mu * wp.dot(vi - v[j], xij) / (r * r + 0.01 * h * h)) * gw
+    v_star[i] = v_star[i] + timer[1] * acc / mass[i]
+
+
+@wp.func
+def _wall_sums(shapes: ShapeSet, x: wp.vec3, world: int, proto: Prototype):
+    """Solid part (alpha_s, A_s) of the prototype neighbourhood, over all shapes within the support.
+
+    Overlapping solids (a particle in a corner) combine as a union of independent fractions,
+    1 - prod(1 - f_k), so the corner region is not counted twice.
+    """
+    keep_a = float(1.0)
+    keep_A = float(1.0)
+    for k in range(shapes.count):
+        hit, d, n, vs = shape_query(shapes, k, x, world, proto.h, proto.eps)
+        if hit != 0:
+            t = table_lookup(proto.table, d, proto.h)
+            keep_a *= 1.0 - wp.min(t[0] / proto.alpha0, 1.0)
+            keep_A *= 1.0 - wp.min(t[1] / proto.A0, 1.0)
+    return (1.0 - keep_a) * proto.alpha0, (1.0 - keep_A) * proto.A0
+
+
+@wp.kernel
+def compute_weights(
+    x: wp.array[wp.vec3],
+    nbr: wp.array[wp.int32],
+    nbr_n: wp.array[wp.int32],
+    capacity: int,
+    active: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    material: wp.array[wp.int32],
+    mat_density: wp.array[float],
+    shapes: ShapeSet,
+    proto: Prototype,
+    # outputs
+    alpha_hat: wp.array[float],
+    a_air: wp.array[float],
+    b_inv: wp.array[float],
+    density: wp.array[float],
+    stats: wp.array[float],
+):
+    """alpha_hat, air-Dirichlet coefficient a_i, b_i = 1/(rho alpha_hat) and the density estimate."""
+    i = wp.tid()
+    if active[i] == 0:
+        alpha_hat[i] = proto.alpha0
+        a_air[i] = 0.0
+        b_inv[i] = 0.0
+        density[i] = 0.0
+        return
+    xi = x[i]
+    alpha_b = float(0.0)
+    A_b = float(0.0)
+    for k in range(nbr_n[i]):
+        j = nbr[i * capacity + k]
+        r = wp.length(x[j] - xi)
+        w = pair_weight(r, proto.h, proto.dim)
+        alpha_b += w
+        A_b += w / (r * r)
+    alpha_s, A_s = _wall_sums(shapes, xi, world[i], proto)
+    ah = wp.max(proto.alpha0, alpha_b)
+    alpha_hat[i] = ah
+    a_air[i] = wp.max(proto.A0 - A_b - A_s, 0.0)
+    rho0 = mat_density[material[i]]
+    b_inv[i] = 1.0 / (rho0 * ah)
+    ratio = (proto.w0 + alpha_b + alpha_s) / (proto.w0 + proto.alpha0)
+    density[i] = rho0 * ratio
+    err = wp.max(ratio - 1.0, 0.0)
+    wp.atomic_add(stats, 4, err)
+    wp.atomic_max(stats, 5, err)
+
+
+@wp.kernel
+def compute_rhs(
+    x: wp.array[wp.vec3],
+    v_star: wp.array[wp.vec3],
+    nbr: wp.array[wp.int32],
+    nbr_n: wp.array[wp.int32],
+    capacity: int,
+    active: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    material: wp.array[wp.int32],
+    mat_density: wp.array[float],
+    shapes: ShapeSet,
+    proto: Prototype,
+    alpha_hat: wp.array[float],
+    a_air: wp.array[float],
+    b_inv: wp.array[float],
+    density: wp.array[float],
+    pressure: wp.array[float],
+    density_feedback: float,
+    warm_start: float,
+    timer: wp.array[float],
+    # outputs
+    rhs: wp.array[float],
+    diag_inv: wp.array[float],
+    s: wp.array[float],
+):
+    """Right-hand side (eq. 92 + density feedback), Jacobi diagonal, and the warm start s = p dt^2."""
+    i = wp.tid()
+    if active[i] == 0:
+        rhs[i] = 0.0
+        diag_inv[i] = 1.0
+        s[i] = 0.0
+        return
+    dt = timer[1]
+    xi = x[i]
+    vi = v_star[i]
+    bi = b_inv[i]
+    div = float(0.0)
+    diag = a_air[i] * bi
+    for k in range(nbr_n[i]):
+        j = nbr[i * capacity + k]
+        d = x[j] - xi
+        r = wp.length(d)
+        w = pair_weight(r, proto.h, proto.dim)
+        div += wp.dot(v_star[j] - vi, d) * w / (alpha_hat[j] * r * r)
+        diag += (bi + b_inv[j]) * w / (r * r)
+    ah = alpha_hat[i]
+    wi = world[i]
+    for k in range(shapes.count):
+        hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
+        if hit != 0:
+            g = table_lookup(proto.table, dist, proto.h)[2]
+            div += wp.min(wp.dot(vi - vs, n), 0.0) * g / ah
+    diag += 1.0e-6 * proto.A0 * bi  # regularises fluid pockets without any free surface
+    rho0 = mat_density[material[i]]
+    e = wp.max(density[i] / rho0 - 1.0, 0.0)
+    rhs[i] = density_feedback * e / float(proto.dim) - dt * div
+    diag_inv[i] = 1.0 / diag
+    s[i] = warm_start * pressure[i] * dt * dt
+
+
+@wp.kernel
+def pressure_matvec(
+    x: wp.array[wp.vec3],
+    nbr: wp.array[wp.int32],
+    nbr_n: wp.array[wp.int32],
+    capacity: int,
+    active: wp.array[wp.int32],
+    proto: Prototype,
+    a_air: wp.array[float],
+    b_inv: wp.array[float],
+    s: wp.array[float],
+    y: wp.array[float],
+    z: wp.array[float],
+    alpha: float,
+    beta: float,
+):
+    """z = alpha L s + beta y with the nonlocal Laplacian of eq. (84) (matrix-free, symmetric)."""
+    i = wp.tid()
+    if active[i] == 0:
+        z[i] = alpha * s[i] + beta * y[i]
+        return
+    xi = x[i]
+    bi = b_inv[i]
+    si = s[i]
+    acc = (a_air[i] + 1.0e-6 * proto.A0) * bi * si
+    for k in range(nbr_n[i]):
+        j = nbr[i * capacity + k]
+        r = wp.length(x[j] - xi)
+        w = pair_weight(r, proto.h, proto.dim)
+        acc += (bi + b_inv[j]) * w / (r * r) * (si - s[j])
+    z[i] = alpha * acc + beta * y[i]
+
+
+@wp.kernel
+def jacobi_apply(diag_inv: wp.array[float], r: wp.array[float], y: wp.array[float], z: wp.array[float], alpha: float, beta: float):
+    i = wp.tid()
+    z[i] = alpha * diag_inv[i] * r[i] + beta * y[i]
+
+
+@wp.kernel
+def apply_pressure(
+    x: wp.array[wp.vec3],
+    v_star: wp.array[wp.vec3],
+    nbr: wp.array[wp.int32],
+    nbr_n: wp.array[wp.int32],
+    capacity: int,
+    active: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    shapes: ShapeSet,
+    proto: Prototype,
+    alpha_hat: wp.array[float],
+    a_air: wp.array[float],
+    b_inv: wp.array[float],
+    s: wp.array[float],
+    plane_axis: int,
+    timer: wp.array[float],
+    # outputs
+    v: wp.array[wp.vec3],
+    pressure: wp.array[float],
+):
+    """Velocity update by the pair pressure gradient (eq. 93) and the solid-pair correction (eq. 94).
+
+    A pair velocity only changes along its own direction n_ij, so the plain average of eq. (93) over
+    an isotropic neighbourhood, sum_j w_ij/alpha (g . n_ij) n_ij = g / dim, recovers only 1/dim of a
+    gradient g. The particle velocity is therefore reconstructed from its pair velocities by least
+    squares, with the moment matrix M = sum_j w_ij n_ij n_ij^T of the pairs that carry pressure: fluid
+    and (virtual, p = 0) air pairs, i.e. the full prototype (alpha_0/dim I) minus the solid-missing
+    pairs from the wall table (normal moment m_s, tangential (alpha_s - m_s)/(dim-1)). This replaces
+    the wall-normal correction of eq. (94): a particle beside a wall gets a consistent one-sided
+    gradient (a hydrostatic column is held, tangential slip stays free), and approach to the wall is
+    stopped by the pressure through the solid divergence term of the right-hand side.
+    """
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    dt = timer[1]
+    xi = x[i]
+    si = s[i]
+    grad = wp.vec3(0.0)
+    S_b = wp.vec3(0.0)
+    A_b = float(0.0)
+    for k in range(nbr_n[i]):
+        j = nbr[i * capacity + k]
+        d = x[j] - xi
+        r = wp.length(d)
+        w = pair_weight(r, proto.h, proto.dim)
+        grad += (s[j] - si) * w / (r * r) * d
+        S_b += w / (r * r) * d
+        A_b += w / (r * r)
+    vi = v_star[i]
+    ah = alpha_hat[i]
+    S_s = wp.vec3(0.0)
+    wi = world[i]
+    # moment matrix of the pairs that carry pressure: the full prototype minus the solid-missing pairs
+    dimf = float(proto.dim)
+    full = proto.alpha0 / dimf
+    M = wp.identity(3, dtype=float) * full
+    for k in range(shapes.count):
+        hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
+        if hit != 0:
+            t = table_lookup(proto.table, dist, proto.h)
+            S_s -= t[2] * n
+            m_n = wp.min(t[3], 0.8 * full)
+            m_t = wp.min((t[0] - t[3]) / wp.max(dimf - 1.0, 1.0), 0.8 * full)
+            M -= (m_n - m_t) * wp.outer(n, n) + m_t * wp.identity(3, dtype=float)
+    if plane_axis >= 0:
+        e = wp.vec3(0.0)
+        e[plane_axis] = 1.0
+        M += full * wp.outer(e, e) - wp.outer(M * e, e) - wp.outer(e, M * e) + wp.dot(e, M * e) * wp.outer(e, e)
+    # air part of the pair gradient (eq. 93, case P^a): the missing air pairs carry p = 0
+    phi_air = wp.clamp(a_air[i] / wp.max(proto.A0 - A_b, 0.1 * proto.A0), 0.0, 1.0)
+    grad += phi_air * si * (S_b + S_s)
+    # reconstruct the particle velocity from its pair velocities (moment inverse; see docstring)
+    v[i] = vi - (ah * b_inv[i] / dt) * (wp.inverse(M) * grad)
+    pressure[i] = si / (dt * dt)
+
+
+@wp.kernel
+def advect_and_collide(
+    active: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    shapes: ShapeSet,
+    proto: Prototype,
+    clearance: float,
+    plane_axis: int,
+    timer: wp.array[float],
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    stats: wp.array[float],
+):
+    """x += dt v, then keep particles ``clearance`` [m] outside every solid without tunnelling.
+
+    The path from the old to the new position is sphere-traced against each shape's unsigned
+    distance, so a particle cannot cross a sheet thinner than its displacement; a particle that ends
+    closer than ``clearance`` is projected out along the normal (thesis sec. 6.2, x - f grad f) and
+    loses its approaching normal velocity relative to the solid (free slip).
+    """
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    dt = timer[1]
+    vi = v[i]
+    if plane_axis >= 0:
+        vi[plane_axis] = 0.0
+    x0 = x[i]
+    x1 = x0 + dt * vi
+    wi = world[i]
+    reach = wp.length(x1 - x0) + clearance + proto.h
+    for k in range(shapes.count):
+        hit, d0, n0, vs0 = shape_query(shapes, k, x0, wi, reach, proto.eps)
+        if hit == 0:
+            continue
+        # sphere-trace x0 -> x1 on |sdf|
+        seg = x1 - x0
+        L = wp.length(seg)
+        if L > 1.0e-12:
+            dirn = seg / L
+            t = float(0.0)
+            for it in range(16):
+                hh, dd, nn, vv = shape_query(shapes, k, x0 + t * dirn, wi, reach, proto.eps)
+                if hh == 0:
+                    t = L
+                    break
+                step = wp.abs(dd) - 0.25 * clearance
+                if step <= 0.0:
+                    break
+                t = t + step
+                if t >= L:
+                    break
+            if t < L:
+                x1 = x0 + t * dirn
+        hit1, d1, n1, vs1 = shape_query(shapes, k, x1, wi, reach, proto.eps)
+        if hit1 == 0:
+            continue
+        if d1 < clearance:
+            x1 = x1 + (clearance - d1) * n1
+            vn = wp.dot(vi - vs1, n1)
+            if vn < 0.0:
+                vi = vi - vn * n1
+    if not (wp.isfinite(x1[0]) and wp.isfinite(x1[1]) and wp.isfinite(x1[2])):
+        wp.atomic_add(stats, 6, 1.0)
+    x[i] = x1
+    v[i] = vi
+
+
+@wp.kernel
+def accumulate_iterations(iters: wp.array[int], stats: wp.array[float]):
+    it = float(iters[0])
+    wp.atomic_add(stats, 1, it)
+    wp.atomic_max(stats, 3, it)
+
+
+@wp.kernel
+def copy_active(src_q: wp.array[wp.vec3], src_qd: wp.array[wp.vec3], dst_q: wp.array[wp.vec3], dst_qd: wp.array[wp.vec3]):
+    i = wp.tid()
+    dst_q[i] = src_q[i]
+    dst_qd[i] = src_qd[i]
+
+
+@wp.kernel
+def min_wall_distance(
+    x: wp.array[wp.vec3],
+    active: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    shapes: ShapeSet,
+    proto: Prototype,
+    dmin: wp.array[float],
+    which: wp.array[wp.int32],
+):
+    """Smallest signed distance of each fluid particle to any colliding shape (set-up check)."""
+    i = wp.tid()
+    dmin[i] = 1.0e10
+    which[i] = -1
+    if active[i] == 0:
+        return
+    for k in range(shapes.count):
+        hit, d, n, vs = shape_query(shapes, k, x[i], world[i], 1.0e9, proto.eps)
+        if hit != 0 and d < dmin[i]:
+            dmin[i] = d
+            which[i] = shapes.ids[k]

@@ -1,0 +1,484 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Nonlocal incompressible SPH (He 2017, thesis ch. 4.3): the :class:`SolverNonlocalSPH` class."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+import warp.optim.linear
+from newton import Model, ModelBuilder
+from newton.solvers import SolverBase
+from newton.solvers.experimental.coupled import CouplingInterface
+
+from ...core.boundary import build_shape_set, prototype_tables
+from ...core.effects import Effect, Pipeline
+from ...core.neighbors import NeighborList
+from . import kernels
+
+__all__ = ["SolverNonlocalSPH"]
+
+NAMESPACE = "sph"
+
+
+class _Forces(Effect):
+    """Gravity of the particle's world and external forces ``state.particle_f`` (always on)."""
+
+    name = "forces"
+
+    def apply(self, ctx):
+        s = self.solver
+        self.launch(
+            kernels.external_forces,
+            dim=s._n,
+            inputs=[ctx.v, ctx.f, s.model.particle_inv_mass, s._world, s.model.gravity, s._active, s._timer],
+            outputs=[s._v_star],
+            device=s.device,
+        )
+
+
+class _Viscosity(Effect):
+    """Explicit pair viscosity; enabled only if some fluid material has ``viscosity > 0``."""
+
+    name = "viscosity"
+
+    def apply(self, ctx):
+        s = self.solver
+        nl = s.neighbors
+        self.launch(
+            kernels.viscosity_forces,
+            dim=s._n,
+            inputs=[
+                ctx.x, ctx.v, nl.nbr, nl.n, nl.capacity, s._active, s._material, s._mat_viscosity,
+                s.model.particle_mass, s._proto, s._timer,
+            ],
+            outputs=[s._v_star],
+            device=s.device,
+        )
+
+
+class _Pressure(Effect):
+    """Variational pressure projection (eq. 79-94), matrix-free Jacobi-preconditioned CG (always on)."""
+
+    name = "pressure"
+
+    def __init__(self, solver):
+        super().__init__(solver)
+        n, dev = solver._n, solver.device
+        self.alpha_hat = wp.zeros(n, dtype=float, device=dev)
+        self.a_air = wp.zeros(n, dtype=float, device=dev)
+        self.b_inv = wp.zeros(n, dtype=float, device=dev)
+        self.rhs = wp.zeros(n, dtype=float, device=dev)
+        self.diag_inv = wp.ones(n, dtype=float, device=dev)
+        self.s = wp.zeros(n, dtype=float, device=dev)
+        cfg = solver.config
+        self.operator = wp.optim.linear.LinearOperator((n, n), wp.float32, dev, self._matvec)
+        self.precond = wp.optim.linear.LinearOperator((n, n), wp.float32, dev, self._precond)
+        self.atol = cfg.density_tolerance * math.sqrt(max(solver.fluid_count, 1)) / cfg.dimension
+        self.check_every = 0 if dev.is_cuda else max(int(cfg.cpu_check_every), 1)
+        self.cg = wp.optim.linear.cg(
+            self.operator, self.rhs, self.s, tol=0.0, atol=self.atol, maxiter=cfg.max_pressure_iterations,
+            M=self.precond, check_every=self.check_every, use_cuda_graph=True, run=False,
+        )
+
+    def _matvec(self, x, y, z, alpha, beta):
+        s = self.solver
+        nl = s.neighbors
+        self.launch(
+            kernels.pressure_matvec,
+            dim=s._n,
+            inputs=[s._x_ref, nl.nbr, nl.n, nl.capacity, s._active, s._proto, self.a_air, self.b_inv, x, y, z,
+                    float(alpha), float(beta)],
+            device=s.device,
+        )
+
+    def _precond(self, x, y, z, alpha, beta):
+        s = self.solver
+        self.launch(kernels.jacobi_apply, dim=s._n, inputs=[self.diag_inv, x, y, z, float(alpha), float(beta)],
+                    device=s.device)
+
+    def apply(self, ctx):
+        s = self.solver
+        nl = s.neighbors
+        dev = s.device
+        self.launch(
+            kernels.compute_weights,
+            dim=s._n,
+            inputs=[ctx.x, nl.nbr, nl.n, nl.capacity, s._active, s._world, s._material, s._mat_density, s._shapes,
+                    s._proto],
+            outputs=[self.alpha_hat, self.a_air, self.b_inv, s._density, s._stats],
+            device=dev,
+        )
+        self.launch(
+            kernels.compute_rhs,
+            dim=s._n,
+            inputs=[ctx.x, s._v_star, nl.nbr, nl.n, nl.capacity, s._active, s._world, s._material, s._mat_density,
+                    s._shapes, s._proto, self.alpha_hat, self.a_air, self.b_inv, s._density, s._pressure,
+                    s.config.density_feedback, float(s.config.warm_start), s._timer],
+            outputs=[self.rhs, self.diag_inv, self.s],
+            device=dev,
+        )
+        s._x_ref = ctx.x
+        out = self.cg()
+        if self.check_every == 0:
+            self.launch(kernels.accumulate_iterations, dim=1, inputs=[out[0], s._stats], device=dev)
+        else:
+            s._host_iterations += int(out[0])
+            s._host_max_iterations = max(s._host_max_iterations, int(out[0]))
+        self.launch(
+            kernels.apply_pressure,
+            dim=s._n,
+            inputs=[ctx.x, s._v_star, nl.nbr, nl.n, nl.capacity, s._active, s._world, s._shapes, s._proto,
+                    self.alpha_hat, self.a_air, self.b_inv, self.s, s._plane_axis, s._timer],
+            outputs=[ctx.v, s._pressure],
+            device=dev,
+        )
+
+
+class _Advect(Effect):
+    """Position update and solid projection with swept (sphere-traced) collision (always on)."""
+
+    name = "advect"
+
+    def apply(self, ctx):
+        s = self.solver
+        self.launch(
+            kernels.advect_and_collide,
+            dim=s._n,
+            inputs=[s._active, s._world, s._shapes, s._proto, s._clearance, s._plane_axis, s._timer],
+            outputs=[ctx.x, ctx.v, s._stats],
+            device=s.device,
+        )
+
+
+@dataclass
+class _Ctx:
+    x: wp.array
+    v: wp.array
+    f: wp.array
+
+
+class SolverNonlocalSPH(SolverBase, CouplingInterface):
+    """Incompressible SPH with the nonlocal (pair-staggered) variational pressure projection.
+
+    Implements He 2017, ch. 4.3: mass and velocity are redistributed onto particle pairs (eq. 79-82), the
+    pressure projection minimises the kinetic energy of the pairs (eq. 81) and gives a symmetric positive
+    definite system (eq. 83-84) that is solved matrix-free with Jacobi-preconditioned CG. Free surfaces are
+    handled semi-analytically with a prototype particle (eq. 84-85) and solid boundaries through the signed
+    distance of every Newton shape that collides with particles (eq. 86-94) - no boundary or air particles.
+
+    Each :meth:`step` advances one *frame* ``dt`` in CFL-limited substeps chosen on the device (no host
+    round trip; the whole step can be captured in a CUDA graph). Per substep the pipeline runs
+    :attr:`active_effects` in order: ``forces`` -> [``viscosity``] -> ``pressure`` -> ``advect``.
+
+    Fluid particles are the model particles with a material (``model.sph.material >= 0``), created by the
+    authoring helpers (:func:`newton_nonlocal.add_fluid_box` ...). Spacing is twice the particle radius.
+
+    Args:
+        model: the Newton model (after :meth:`register_custom_attributes` and authoring).
+        config: solver options, see :class:`SolverNonlocalSPH.Config`.
+
+    Raises:
+        ValueError: no fluid particles, non-uniform spacing, NaN positions, fluid inside a solid, unsupported
+            colliding shape type, invalid config values - each message names the culprit.
+    """
+
+    @dataclass
+    class Config:
+        """Options of :class:`SolverNonlocalSPH` (accuracy knobs are marked; see docs/accuracy.md)."""
+
+        dimension: int = 3
+        """3, or 2 for a planar simulation in the plane normal to ``plane_axis`` (2D kernel normalisation)."""
+        plane_axis: int = 1
+        """2D only: the axis (0, 1, 2 = x, y, z) normal to the simulation plane; that velocity stays zero."""
+        support_ratio: float = 2.2
+        """Accuracy knob: kernel support radius h divided by the particle spacing."""
+        density_tolerance: float = 1.0e-3
+        """Accuracy knob: the pressure solve stops when the RMS predicted relative density error is below this."""
+        max_pressure_iterations: int = 100
+        """Accuracy knob: cap on CG iterations per substep."""
+        density_feedback: float = 1.0
+        """Fraction of the measured compression removed per substep (0: divergence-free projection only)."""
+        warm_start: bool = True
+        """Start each pressure solve from the previous substep's pressure."""
+        cfl: float = 0.4
+        """Accuracy knob: substep dt <= cfl * spacing / (|v|max + sqrt(|g| spacing))."""
+        max_substeps: int = 64
+        """Cap on substeps per step; at the cap the remaining frame time is split evenly (reported)."""
+        boundary_clearance: float = 0.5
+        """Distance, in spacings, that particle centres keep from solid surfaces."""
+        max_neighbors: int | None = None
+        """Neighbour list capacity per particle (default 48 in 3D, 24 in 2D); overflow is reported."""
+        cpu_check_every: int = 4
+        """On CPU, CG convergence is checked on the host every this many iterations (CUDA checks on device)."""
+
+        def validate(self):
+            def bad(name, msg):
+                raise ValueError(f"SolverNonlocalSPH.Config.{name} = {getattr(self, name)!r}: {msg}")
+
+            if self.dimension not in (2, 3):
+                bad("dimension", "must be 2 or 3")
+            if self.plane_axis not in (0, 1, 2):
+                bad("plane_axis", "must be 0, 1 or 2")
+            if not (1.5 <= self.support_ratio <= 4.0):
+                bad("support_ratio", "must be in [1.5, 4] spacings")
+            if not (self.density_tolerance > 0.0 and math.isfinite(self.density_tolerance)):
+                bad("density_tolerance", "must be a positive relative density error (e.g. 1e-3 = 0.1 %)")
+            if self.max_pressure_iterations < 1:
+                bad("max_pressure_iterations", "must be >= 1")
+            if not (0.0 <= self.density_feedback <= 1.0):
+                bad("density_feedback", "must be in [0, 1]")
+            if not (0.0 < self.cfl <= 1.0):
+                bad("cfl", "must be in (0, 1]")
+            if self.max_substeps < 1:
+                bad("max_substeps", "must be >= 1")
+            if not (0.0 < self.boundary_clearance <= 1.0):
+                bad("boundary_clearance", "must be in (0, 1] spacings")
+            if self.max_neighbors is not None and self.max_neighbors < 4:
+                bad("max_neighbors", "must be >= 4")
+
+    # ------------------------------------------------------------------ attributes
+    @classmethod
+    def register_custom_attributes(cls, builder: ModelBuilder) -> None:
+        """Declare the ``sph`` namespace on ``builder`` (idempotent). Call before adding fluid.
+
+        - frequency ``sph:material`` with ``sph:material_density`` [kg/m^3] and ``sph:material_viscosity`` [Pa s];
+        - per particle ``sph:material`` (int32, -1 = not a fluid particle, offset by ``replicate``);
+        - per particle state outputs ``sph:density`` [kg/m^3] and ``sph:pressure`` [Pa].
+        """
+        if f"{NAMESPACE}:material" in builder.custom_attributes:
+            return
+        CA = ModelBuilder.CustomAttribute
+        F = Model.AttributeFrequency
+        A = Model.AttributeAssignment
+        builder.add_custom_frequency(ModelBuilder.CustomFrequency(name="material", namespace=NAMESPACE))
+        builder.add_custom_attribute(
+            CA(name="material_density", frequency=f"{NAMESPACE}:material", dtype=wp.float32, namespace=NAMESPACE)
+        )
+        builder.add_custom_attribute(
+            CA(name="material_viscosity", frequency=f"{NAMESPACE}:material", dtype=wp.float32, namespace=NAMESPACE)
+        )
+        builder.add_custom_attribute(
+            CA(name="material", frequency=F.PARTICLE, dtype=wp.int32, namespace=NAMESPACE, default=-1,
+               references=f"{NAMESPACE}:material")
+        )
+        for name in ("density", "pressure"):
+            builder.add_custom_attribute(
+                CA(name=name, frequency=F.PARTICLE, dtype=wp.float32, namespace=NAMESPACE, assignment=A.STATE)
+            )
+
+    # ------------------------------------------------------------------ set-up
+    def __init__(self, model: Model, config: SolverNonlocalSPH.Config | None = None):
+        super().__init__(model)
+        self.config = cfg = config if config is not None else SolverNonlocalSPH.Config()
+        cfg.validate()
+        ns = getattr(model, NAMESPACE, None)
+        if ns is None or not hasattr(ns, "material"):
+            raise ValueError(
+                "SolverNonlocalSPH: the model has no 'sph' attributes; call "
+                "SolverNonlocalSPH.register_custom_attributes(builder) before adding fluid"
+            )
+        dev = self.device
+        self._n = n = model.particle_count
+        material = ns.material.numpy() if n else np.zeros(0, np.int32)
+        flags = model.particle_flags.numpy() if n else np.zeros(0, np.int32)
+        fluid = (material >= 0) & ((flags & 1) != 0)
+        self.fluid_count = int(np.count_nonzero(fluid))
+        if self.fluid_count == 0:
+            raise ValueError(
+                "SolverNonlocalSPH: the model has no fluid particles; add fluid with newton_nonlocal.add_fluid_box(...)"
+            )
+        q = model.particle_q.numpy()
+        bad = np.where(fluid & ~np.all(np.isfinite(q), axis=1))[0]
+        if len(bad):
+            raise ValueError(f"SolverNonlocalSPH: fluid particle {int(bad[0])} has a non-finite position {q[bad[0]]}")
+        qd = model.particle_qd.numpy()
+        bad = np.where(fluid & ~np.all(np.isfinite(qd), axis=1))[0]
+        if len(bad):
+            raise ValueError(f"SolverNonlocalSPH: fluid particle {int(bad[0])} has a non-finite velocity {qd[bad[0]]}")
+        radius = model.particle_radius.numpy()[fluid]
+        self.spacing = dx = float(2.0 * np.max(radius))
+        if not (dx > 0.0) or np.min(radius) < 0.999 * np.max(radius):
+            raise ValueError(
+                f"SolverNonlocalSPH: fluid particles must share one spacing (2 x radius); radii span "
+                f"[{np.min(radius)}, {np.max(radius)}] m"
+            )
+        mat_density = ns.material_density.numpy()
+        mat_visc = ns.material_viscosity.numpy()
+        used = np.unique(material[fluid])
+        if np.any(used >= len(mat_density)):
+            raise ValueError("SolverNonlocalSPH: a particle references an unknown sph material row")
+        if cfg.dimension == 2:
+            ys = q[fluid, cfg.plane_axis]
+            if np.ptp(ys) > 1e-6 * max(dx, 1.0):
+                raise ValueError(
+                    f"SolverNonlocalSPH: 2D mode needs every fluid particle in one plane normal to axis "
+                    f"{cfg.plane_axis}; coordinates span {np.ptp(ys)} m (author with dimension=2)"
+                )
+        self.h = h = cfg.support_ratio * dx
+        alpha0, A0, w0, table = prototype_tables(dx, h, cfg.dimension)
+        proto = kernels.Prototype()
+        proto.h, proto.dx, proto.dim = h, dx, cfg.dimension
+        proto.alpha0, proto.A0, proto.w0 = alpha0, A0, w0
+        proto.table = wp.array(table.astype(np.float32), dtype=wp.vec4, device=dev)
+        proto.eps = 0.01 * dx
+        self._proto = proto
+        self._shapes, self._shape_ids = build_shape_set(model, solver_name="SolverNonlocalSPH")
+        g = model.gravity.numpy()
+        self._g_mag = float(np.max(np.linalg.norm(g, axis=1))) if len(g) else 0.0
+        nu = mat_visc[used] / mat_density[used]
+        self._nu_max = float(np.max(nu)) if len(nu) else 0.0
+        self._clearance = cfg.boundary_clearance * dx
+        self._plane_axis = cfg.plane_axis if cfg.dimension == 2 else -1
+
+        # device buffers shared by the effects
+        self._active = wp.array(fluid.astype(np.int32), dtype=wp.int32, device=dev)
+        self._world = model.particle_world
+        self._material = ns.material
+        self._mat_density = ns.material_density
+        self._mat_viscosity = ns.material_viscosity
+        self._v_star = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._density = wp.zeros(n, dtype=float, device=dev)
+        self._pressure = wp.zeros(n, dtype=float, device=dev)
+        self._timer = wp.zeros(3, dtype=float, device=dev)
+        self._counters = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._continue = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._vmax = wp.zeros(1, dtype=float, device=dev)
+        self._stats = wp.zeros(8, dtype=float, device=dev)
+        self._host_iterations = 0
+        self._host_max_iterations = 0
+        self._x_ref = model.particle_q
+        cap = cfg.max_neighbors or (48 if cfg.dimension == 3 else 24)
+        self.neighbors = NeighborList(n, cap, dev)
+
+        self.pipeline = Pipeline()
+        self.pipeline.add(_Forces(self))
+        if np.any(mat_visc[used] > 0.0):
+            self.pipeline.add(_Viscosity(self))
+        self.pipeline.add(_Pressure(self))
+        self.pipeline.add(_Advect(self))
+        self._check_clear_of_solids(model.particle_q, model.body_q)
+
+    def _check_clear_of_solids(self, x, body_q):
+        if self._shapes.count == 0:
+            return
+        self._bind_bodies(body_q, None)
+        dmin = wp.zeros(self._n, dtype=float, device=self.device)
+        which = wp.zeros(self._n, dtype=wp.int32, device=self.device)
+        wp.launch(kernels.min_wall_distance, dim=self._n,
+                  inputs=[x, self._active, self._world, self._shapes, self._proto], outputs=[dmin, which],
+                  device=self.device)
+        d = dmin.numpy()
+        inside = np.where(d < -0.25 * self.spacing)[0]
+        if len(inside):
+            s = int(which.numpy()[inside[0]])
+            labels = getattr(self.model, "shape_label", None)
+            name = labels[s] if labels is not None and s < len(labels) else f"#{s}"
+            raise ValueError(
+                f"SolverNonlocalSPH: {len(inside)} fluid particles start inside solid shape {name!r} "
+                f"(e.g. particle {int(inside[0])}, {d[inside[0]]:.4g} m deep); move the fluid or the shape"
+            )
+
+    def _bind_bodies(self, body_q, body_qd):
+        dev = self.device
+        if self.model.body_count:
+            self._shapes.body_q = body_q
+            self._shapes.body_qd = body_qd if body_qd is not None else wp.zeros(
+                self.model.body_count, dtype=wp.spatial_vector, device=dev)
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def active_effects(self) -> tuple[str, ...]:
+        """Names of the effects this solver runs per substep, in order."""
+        return self.pipeline.active
+
+    def step(self, state_in, state_out, control, contacts, dt: float, *, observables=None):
+        """Advance ``state_in`` by the frame step ``dt`` [s] into ``state_out`` (may be the same object).
+
+        ``contacts`` is not used: solids are seen through their signed distances. ``state_in.particle_f``
+        [N] is applied to fluid particles. Bodies are not integrated; their pose and twist are read from
+        ``state_in`` and copied to ``state_out``.
+        """
+        self.validate_observables(observables, contacts)
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"SolverNonlocalSPH.step: dt must be a positive finite time [s], got {dt!r}")
+        dev = self.device
+        if state_out is not state_in:
+            wp.copy(state_out.particle_q, state_in.particle_q)
+            wp.copy(state_out.particle_qd, state_in.particle_qd)
+            if self.model.body_count:
+                wp.copy(state_out.body_q, state_in.body_q)
+                wp.copy(state_out.body_qd, state_in.body_qd)
+        self._bind_bodies(state_in.body_q, state_in.body_qd)
+        self._stats.zero_()
+        self.pipeline.launch("step", kernels.init_frame, dim=1, inputs=[float(dt), self._timer, self._counters],
+                             device=dev)
+        self._continue.fill_(1)
+        ctx = _Ctx(state_out.particle_q, state_out.particle_qd, state_in.particle_f)
+        wp.capture_while(self._continue, self._substep, ctx=ctx)
+        ns = getattr(state_out, NAMESPACE, None)
+        if ns is not None:
+            if hasattr(ns, "density"):
+                wp.copy(ns.density, self._density)
+            if hasattr(ns, "pressure"):
+                wp.copy(ns.pressure, self._pressure)
+
+    def _substep(self, ctx: _Ctx):
+        s = self
+        dev = s.device
+        cfg = s.config
+        pl = s.pipeline
+        pl.launch("step", kernels.speed_max, dim=s._n, inputs=[ctx.v, s._active, s._vmax], device=dev)
+        pl.launch("step", kernels.choose_substep, dim=1,
+                  inputs=[s._vmax, cfg.cfl, s.spacing, s._g_mag, s._nu_max, cfg.max_substeps, s._timer,
+                          s._counters, s._stats], device=dev)
+        s.neighbors.build(ctx.x, s._active, s._world, s.h, launch=pl.launcher("neighbors"))
+        pl.run(ctx)
+        pl.launch("step", kernels.finish_substep, dim=1,
+                  inputs=[cfg.max_substeps, s._timer, s._counters, s._stats], device=dev)
+        pl.launch("step", _set_continue, dim=1, inputs=[s._timer, s._counters, cfg.max_substeps, s._continue],
+                  device=dev)
+
+    # ------------------------------------------------------------------ reporting
+    def stats(self) -> dict:
+        """Diagnostics of the last :meth:`step` (reads the device: call outside the hot loop).
+
+        Keys: ``substeps``; ``pressure_iterations`` (total) and ``max_pressure_iterations`` (per substep);
+        ``max_cfl`` (|v|max dt / spacing actually used); ``mean_density_error`` (mean over substeps and fluid
+        particles of max(rho/rho0 - 1, 0)); ``max_density_error``; ``nan_particles``; ``neighbor_overflow``
+        (largest neighbour count that did not fit, 0 if none).
+        """
+        st = self._stats.numpy()
+        sub = max(int(round(st[0])), 1)
+        it_total = st[1] + self._host_iterations
+        it_max = max(st[3], self._host_max_iterations)
+        self._host_iterations = 0
+        self._host_max_iterations = 0
+        return {
+            "substeps": int(round(st[0])),
+            "pressure_iterations": int(it_total),
+            "max_pressure_iterations": int(it_max),
+            "max_cfl": float(st[2]),
+            "mean_density_error": float(st[4] / (sub * self.fluid_count)),
+            "max_density_error": float(st[5]),
+            "nan_particles": int(st[6]),
+            "neighbor_overflow": int(self.neighbors.overflow.numpy()[0]),
+        }
+
+    def memory_bytes(self) -> dict:
+        """Device bytes held by this solver and its effects, and per fluid particle."""
+        own = sum(a.capacity for a in vars(self).values() if isinstance(a, wp.array))
+        own += self.neighbors.nbytes
+        per_effect = {e.name: e.nbytes for e in self.pipeline.effects}
+        total = own + sum(per_effect.values())
+        return {"solver": own, "effects": per_effect, "total": total, "per_particle": total / max(self._n, 1)}
+
+
+@wp.kernel
+def _set_continue(timer: wp.array[float], counters: wp.array[wp.int32], max_substeps: int, flag: wp.array[wp.int32]):
+    if timer[0] > 0.0 and counters[0] < max_substeps:
+        flag[0] = 1
+    else:
+        flag[0] = 0
