@@ -292,11 +292,14 @@ def compute_rhs(
         diag += (bi + b_inv[j]) * w / (r * r)
     ah = alpha_hat[i]
     wi = world[i]
+    keep = float(1.0)
     for k in range(shapes.count):
         hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
         if hit != 0:
-            g = table_lookup(proto.table, dist, proto.h)[2]
-            div += wp.min(wp.dot(vi - vs, n), 0.0) * g / ah
+            t = table_lookup(proto.table, dist, proto.h)
+            # overlapping solids (corners): each further solid only adds its part not yet covered
+            div += keep * wp.min(wp.dot(vi - vs, n), 0.0) * t[2] / ah
+            keep *= 1.0 - wp.min(t[0] / proto.alpha0, 1.0)
     diag += 1.0e-6 * proto.A0 * bi  # regularises fluid pockets without any free surface
     rho0 = mat_density[material[i]]
     e = wp.max(density[i] / rho0 - 1.0, 0.0)
@@ -370,9 +373,9 @@ def apply_pressure(
     A pair velocity only changes along its own direction n_ij, so the plain average of eq. (93) over
     an isotropic neighbourhood, sum_j w_ij/alpha (g . n_ij) n_ij = g / dim, recovers only 1/dim of a
     gradient g. The particle velocity is therefore reconstructed from its pair velocities by least
-    squares, with the moment matrix M = sum_j w_ij n_ij n_ij^T of the pairs that carry pressure: fluid
-    and (virtual, p = 0) air pairs, i.e. the full prototype (alpha_0/dim I) minus the solid-missing
-    pairs from the wall table (normal moment m_s, tangential (alpha_s - m_s)/(dim-1)). This replaces
+    squares, with the moment matrix M = sum_j w_ij n_ij n_ij^T of the pairs that carry pressure: the
+    fluid pairs (summed) and the virtual p = 0 air pairs (completed isotropically with the air fraction
+    a_i / A_0 of the prototype), regularised by 5 % of the prototype moment. This replaces
     the wall-normal correction of eq. (94): a particle beside a wall gets a consistent one-sided
     gradient (a hydrostatic column is held, tangential slip stays free), and approach to the wall is
     stopped by the pressure through the solid divergence term of the right-hand side.
@@ -386,6 +389,7 @@ def apply_pressure(
     grad = wp.vec3(0.0)
     S_b = wp.vec3(0.0)
     A_b = float(0.0)
+    M_b = wp.mat33(0.0)
     for k in range(nbr_n[i]):
         j = nbr[i * capacity + k]
         d = x[j] - xi
@@ -394,26 +398,28 @@ def apply_pressure(
         grad += (s[j] - si) * w / (r * r) * d
         S_b += w / (r * r) * d
         A_b += w / (r * r)
+        M_b += (w / (r * r)) * wp.outer(d, d)
     vi = v_star[i]
     ah = alpha_hat[i]
     S_s = wp.vec3(0.0)
     wi = world[i]
-    # moment matrix of the pairs that carry pressure: the full prototype minus the solid-missing pairs
+    # moment matrix of the pairs that carry pressure: the fluid pairs plus the (virtual, p = 0) air
+    # pairs, the latter completed isotropically by the air fraction of the prototype neighbourhood
     dimf = float(proto.dim)
     full = proto.alpha0 / dimf
-    M = wp.identity(3, dtype=float) * full
+    keep = float(1.0)
     for k in range(shapes.count):
         hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
         if hit != 0:
             t = table_lookup(proto.table, dist, proto.h)
-            S_s -= t[2] * n
-            m_n = wp.min(t[3], 0.8 * full)
-            m_t = wp.min((t[0] - t[3]) / wp.max(dimf - 1.0, 1.0), 0.8 * full)
-            M -= (m_n - m_t) * wp.outer(n, n) + m_t * wp.identity(3, dtype=float)
+            S_s -= keep * t[2] * n
+            keep *= 1.0 - wp.min(t[0] / proto.alpha0, 1.0)
+    air = wp.clamp(a_air[i] / proto.A0, 0.0, 1.0)
+    M = M_b + (air + 0.05) * full * wp.identity(3, dtype=float)
     if plane_axis >= 0:
         e = wp.vec3(0.0)
         e[plane_axis] = 1.0
-        M += full * wp.outer(e, e) - wp.outer(M * e, e) - wp.outer(e, M * e) + wp.dot(e, M * e) * wp.outer(e, e)
+        M = M - wp.outer(M * e, e) - wp.outer(e, M * e) + (wp.dot(e, M * e) + full) * wp.outer(e, e)
     # air part of the pair gradient (eq. 93, case P^a): the missing air pairs carry p = 0
     phi_air = wp.clamp(a_air[i] / wp.max(proto.A0 - A_b, 0.1 * proto.A0), 0.0, 1.0)
     grad += phi_air * si * (S_b + S_s)

@@ -1,0 +1,81 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Built-in scenes used by the examples, tests and benchmarks (one place, so all three agree)."""
+
+from __future__ import annotations
+
+import csv
+import math
+from importlib import resources
+
+import numpy as np
+import warp as wp
+
+import newton
+
+from .authoring import add_fluid_box
+from .materials import FluidMaterial
+
+__all__ = ["dam_break_2d", "dam_break_3d", "front_position", "hydrostatic_tank_2d", "load_reference_csv"]
+
+WATER_INVISCID = FluidMaterial(density=1000.0, viscosity=1.0e-3, name="water")
+
+
+def _wall(builder, center, half, label):
+    builder.add_shape_box(-1, xform=wp.transform(center, wp.quat_identity()), hx=half[0], hy=half[1], hz=half[2],
+                          label=label)
+
+
+def dam_break_2d(*, L: float = 0.146, spacing: float | None = None, resolution: int = 25, material=WATER_INVISCID):
+    """Koshizuka & Oka (1996) 2D dam break (validation card 1a): column L x 2L at the left wall of a 4L tank.
+
+    Returns ``(builder, info)``; the simulation plane is x-z (``plane_axis=1``), gravity -z.
+    """
+    dx = spacing or L / resolution
+    b = newton.ModelBuilder()
+    add_fluid_box(b, lower=(0.0, -0.5 * dx, 0.0), upper=(L, 0.5 * dx, 2.0 * L), spacing=dx, material=material,
+                  dimension=2)
+    b.add_ground_plane()
+    t = 0.05
+    _wall(b, (-t, 0.0, 2.0 * L), (t, 0.5, 2.0 * L), "left_wall")
+    _wall(b, (4.0 * L + t, 0.0, 2.0 * L), (t, 0.5, 2.0 * L), "right_wall")
+    return b, {"L": L, "H": 2.0 * L, "spacing": dx, "tank": 4.0 * L}
+
+
+def hydrostatic_tank_2d(*, W: float = 1.0, H: float = 0.5, resolution: int = 40, material=WATER_INVISCID):
+    """Validation card 2: tank width W, water depth H at rest, spacing H / resolution (2D, x-z plane)."""
+    dx = H / resolution
+    b = newton.ModelBuilder()
+    add_fluid_box(b, lower=(0.0, -0.5 * dx, 0.0), upper=(W, 0.5 * dx, H), spacing=dx, material=material, dimension=2)
+    b.add_ground_plane()
+    t = 0.05
+    _wall(b, (-t, 0.0, H), (t, 0.5, H), "left_wall")
+    _wall(b, (W + t, 0.0, H), (t, 0.5, H), "right_wall")
+    return b, {"W": W, "H": H, "spacing": dx}
+
+
+def dam_break_3d(*, spacing: float = 0.04, material=WATER_INVISCID, obstacle: bool = True):
+    """The default scene: a 3D dam break in a 1.6 x 0.6 x 0.8 m tank against a fixed box obstacle."""
+    b = newton.ModelBuilder()
+    add_fluid_box(b, lower=(0.0, 0.0, 0.0), upper=(0.4, 0.6, 0.6), spacing=spacing, material=material)
+    b.add_ground_plane()
+    t = 0.05
+    _wall(b, (-t, 0.3, 0.4), (t, 0.3 + 2 * t, 0.4), "wall_x0")
+    _wall(b, (1.6 + t, 0.3, 0.4), (t, 0.3 + 2 * t, 0.4), "wall_x1")
+    _wall(b, (0.8, -t, 0.4), (0.8 + 2 * t, t, 0.4), "wall_y0")
+    _wall(b, (0.8, 0.6 + t, 0.4), (0.8 + 2 * t, t, 0.4), "wall_y1")
+    if obstacle:
+        _wall(b, (1.0, 0.3, 0.1), (0.06, 0.1, 0.1), "obstacle")
+    return b, {"spacing": spacing, "tank": (1.6, 0.6, 0.8)}
+
+
+def front_position(q: np.ndarray, spacing: float, floor: float = 0.0) -> float:
+    """Card 1a front: the rightmost fluid particle within one spacing of the floor [m]."""
+    near = q[:, 2] <= floor + spacing
+    return float(q[near, 0].max()) if np.any(near) else float("nan")
+
+
+def load_reference_csv(name: str) -> np.ndarray:
+    """Bundled validation data (``dam_break_koshizuka_oka_1996.csv`` ...) as a float array (header skipped)."""
+    text = resources.files("newton_nonlocal").joinpath("data", name).read_text()
+    rows = [r for r in csv.reader(line for line in text.splitlines() if line and not line.startswith("#"))]
+    return np.array([[float(x) for x in r] for r in rows[1:]])
