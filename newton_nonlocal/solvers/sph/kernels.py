@@ -504,13 +504,6 @@ def accumulate_iterations(iters: wp.array[int], stats: wp.array[float]):
 
 
 @wp.kernel
-def copy_active(src_q: wp.array[wp.vec3], src_qd: wp.array[wp.vec3], dst_q: wp.array[wp.vec3], dst_qd: wp.array[wp.vec3]):
-    i = wp.tid()
-    dst_q[i] = src_q[i]
-    dst_qd[i] = src_qd[i]
-
-
-@wp.kernel
 def min_wall_distance(
     x: wp.array[wp.vec3],
     active: wp.array[wp.int32],
