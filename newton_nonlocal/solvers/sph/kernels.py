@@ -31,6 +31,12 @@ from ...core.kernels import cubic_kernel_derivative, pair_weight
 
 PARTICLE_ACTIVE = wp.constant(1)
 
+AIR_DIRICHLET = wp.constant(4.0)
+"""Air pairs are ghosts with the mirrored pressure p_air = -p_i and the pair coefficient of a fluid pair
+(b_i + b_air = 2 b_i), which puts p = 0 half way to the missing neighbours: 2 b_i (p_i - p_air) = 4 b_i p_i.
+With the thesis' massless p = 0 air (coefficient 1) the free surface sat one and a half spacings above the
+top particles (measured on a hydrostatic column: top pressure 3.9x hydrostatic); with 4 it is within 1 %."""
+
 
 @wp.struct
 class Prototype:
@@ -181,18 +187,38 @@ def viscosity_forces(
 def _wall_sums(shapes: ShapeSet, x: wp.vec3, world: int, proto: Prototype):
     """Solid part (alpha_s, A_s) of the prototype neighbourhood, over all shapes within the support.
 
-    Overlapping solids (a particle in a corner) combine as a union of independent fractions,
-    1 - prod(1 - f_k), so the corner region is not counted twice.
+    For the density, overlapping solids (a particle in a corner) combine as a union of independent
+    fractions, 1 - prod(1 - f_k). ``A_s`` is summed instead: it only decides how much of the missing
+    neighbourhood is air (``a_i = max(0, A_0 - A_b - A_s)``), and a sum never mistakes a corner for a free
+    surface (a product did: the spurious Dirichlet row at the corner drained the wall pressure).
     """
     keep_a = float(1.0)
-    keep_A = float(1.0)
+    A_s = float(0.0)
     for k in range(shapes.count):
         hit, d, n, vs = shape_query(shapes, k, x, world, proto.h, proto.eps)
         if hit != 0:
             t = table_lookup(proto.table, d, proto.h)
             keep_a *= 1.0 - wp.min(t[0] / proto.alpha0, 1.0)
-            keep_A *= 1.0 - wp.min(t[1] / proto.A0, 1.0)
-    return (1.0 - keep_a) * proto.alpha0, (1.0 - keep_A) * proto.A0
+            A_s += t[1]
+    return (1.0 - keep_a) * proto.alpha0, A_s
+
+
+@wp.func
+def air_table(table: wp.array[wp.vec4], a: float) -> wp.vec4:
+    """Wall-table row of the planar half-space whose missing ``A`` equals ``a`` (column 1 decreases with d)."""
+    n = table.shape[0]
+    lo = int(0)
+    for k in range(n - 1):
+        if table[k + 1][1] >= a:
+            lo = k + 1
+    if lo >= n - 1:
+        return table[n - 1]
+    a0 = table[lo][1]
+    a1 = table[lo + 1][1]
+    f = float(0.0)
+    if a0 > a1:
+        f = wp.clamp((a0 - a) / (a0 - a1), 0.0, 1.0)
+    return table[lo] * (1.0 - f) + table[lo + 1] * f
 
 
 @wp.kernel
@@ -282,7 +308,9 @@ def compute_rhs(
     vi = v_star[i]
     bi = b_inv[i]
     div = float(0.0)
-    diag = a_air[i] * bi
+    diag = AIR_DIRICHLET * a_air[i] * bi
+    S_b = wp.vec3(0.0)
+    A_b = float(0.0)
     for k in range(nbr_n[i]):
         j = nbr[i * capacity + k]
         d = x[j] - xi
@@ -290,16 +318,34 @@ def compute_rhs(
         w = pair_weight(r, proto.h, proto.dim)
         div += wp.dot(v_star[j] - vi, d) * w / (alpha_hat[j] * r * r)
         diag += (bi + b_inv[j]) * w / (r * r)
+        S_b += w / (r * r) * d
+        A_b += w / (r * r)
     ah = alpha_hat[i]
     wi = world[i]
-    keep = float(1.0)
-    for k in range(shapes.count):
-        hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
-        if hit != 0:
-            t = table_lookup(proto.table, dist, proto.h)
-            # overlapping solids (corners): each further solid only adds its part not yet covered
-            div += keep * wp.min(wp.dot(vi - vs, n), 0.0) * t[2] / ah
-            keep *= 1.0 - wp.min(t[0] / proto.alpha0, 1.0)
+    # Solid pairs: ghosts that mirror the fluid velocity about the solid's normal velocity, so the normal
+    # flux of a solid pair is 2 (v_i - v_s) . n (with the factor 2 a hydrostatic column is consistent with
+    # the compact Laplacian). The missing gradient sum T of the solid pairs is exact where no air is missing
+    # (T = S_b, from sum_all w n / r = 0, eq. 91); it is split over the nearby solids by their normals, so
+    # corners are neither counted twice nor missed. Where air is missing too, the wall tables blend in.
+    if shapes.count > 0:
+        C = wp.vec3(0.0)
+        for k in range(shapes.count):
+            hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
+            if hit != 0:
+                C += table_lookup(proto.table, dist, proto.h)[2] * n
+        phi = wp.clamp(a_air[i] / wp.max(proto.A0 - A_b, 0.1 * proto.A0), 0.0, 1.0)
+        T = (1.0 - phi) * S_b + phi * C
+        for k in range(shapes.count):
+            hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
+            if hit != 0:
+                ck = table_lookup(proto.table, dist, proto.h)[2]
+                share = float(0.0)
+                for l in range(shapes.count):
+                    hl, dl, nl, vl = shape_query(shapes, l, xi, wi, proto.h, proto.eps)
+                    if hl != 0:
+                        share += table_lookup(proto.table, dl, proto.h)[2] * wp.abs(wp.dot(nl, n))
+                e_k = wp.max(wp.dot(T, n), 0.0) * ck / wp.max(share, 1.0e-20)
+                div += 2.0 * e_k * wp.dot(vi - vs, n) / ah
     diag += 1.0e-6 * proto.A0 * bi  # regularises fluid pockets without any free surface
     rho0 = mat_density[material[i]]
     e = wp.max(density[i] / rho0 - 1.0, 0.0)
@@ -332,7 +378,7 @@ def pressure_matvec(
     xi = x[i]
     bi = b_inv[i]
     si = s[i]
-    acc = (a_air[i] + 1.0e-6 * proto.A0) * bi * si
+    acc = (AIR_DIRICHLET * a_air[i] + 1.0e-6 * proto.A0) * bi * si
     for k in range(nbr_n[i]):
         j = nbr[i * capacity + k]
         r = wp.length(x[j] - xi)
@@ -403,8 +449,7 @@ def apply_pressure(
     ah = alpha_hat[i]
     S_s = wp.vec3(0.0)
     wi = world[i]
-    # moment matrix of the pairs that carry pressure: the fluid pairs plus the (virtual, p = 0) air
-    # pairs, the latter completed isotropically by the air fraction of the prototype neighbourhood
+    # moment matrix of the pairs that carry pressure: the fluid pairs (summed) plus the virtual air pairs
     dimf = float(proto.dim)
     full = proto.alpha0 / dimf
     keep = float(1.0)
@@ -414,15 +459,28 @@ def apply_pressure(
             t = table_lookup(proto.table, dist, proto.h)
             S_s -= keep * t[2] * n
             keep *= 1.0 - wp.min(t[0] / proto.alpha0, 1.0)
-    air = wp.clamp(a_air[i] / proto.A0, 0.0, 1.0)
-    M = M_b + (air + 0.05) * full * wp.identity(3, dtype=float)
+    M = M_b + 1.0e-3 * full * wp.identity(3, dtype=float)
+    a = a_air[i]
+    if a > 1.0e-6 * proto.A0:
+        # the virtual air pairs as a planar air half-space: its normal is the direction of the missing
+        # gradient sum, its distance reproduces the air coefficient a_i (wall table inverted)
+        miss = -(S_b + S_s)
+        ml = wp.length(miss)
+        S_a = miss
+        if ml > 1.0e-6 * proto.A0 * proto.dx and a < proto.table[0][1]:
+            n_a = miss / ml
+            t = air_table(proto.table, a)
+            m_t = (t[0] - t[3]) / wp.max(dimf - 1.0, 1.0)
+            M += (t[3] - m_t) * wp.outer(n_a, n_a) + m_t * wp.identity(3, dtype=float)
+            S_a = t[2] * n_a
+        else:
+            M += (a / proto.A0) * full * wp.identity(3, dtype=float)  # (nearly) isolated particle
+        # ghost air pairs carry the mirrored pressure (see AIR_DIRICHLET): sum w (p_air - p_i) n / r = -2 p_i S_a
+        grad -= 2.0 * si * S_a
     if plane_axis >= 0:
         e = wp.vec3(0.0)
         e[plane_axis] = 1.0
         M = M - wp.outer(M * e, e) - wp.outer(e, M * e) + (wp.dot(e, M * e) + full) * wp.outer(e, e)
-    # air part of the pair gradient (eq. 93, case P^a): the missing air pairs carry p = 0
-    phi_air = wp.clamp(a_air[i] / wp.max(proto.A0 - A_b, 0.1 * proto.A0), 0.0, 1.0)
-    grad += phi_air * si * (S_b + S_s)
     # reconstruct the particle velocity from its pair velocities (moment inverse; see docstring)
     v[i] = vi - (ah * b_inv[i] / dt) * (wp.inverse(M) * grad)
     pressure[i] = si / (dt * dt)
