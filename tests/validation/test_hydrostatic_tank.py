@@ -1,11 +1,15 @@
 # SPDX-License-Identifier: Apache-2.0
 """Validation card 2: hydrostatic tank at rest (closed form p = rho g (H - z)).
 
-KNOWN FAILURE (issue 2 stays open): in a tank closed by two side walls the solver injects energy at
-the bottom corners. Measured: a power iteration of one projection step on a 2D tank gives a velocity
-gain of 1.04-1.07 per step localised at the corner particle, and a tank that starts at rest reaches
-|v| ~ 1 m/s within 1 s. The card's band (spurious speed <= 1e-3 sqrt(gH)) is therefore not met. The
-test is strict-xfail so that it starts failing (XPASS) the moment the corner treatment is fixed.
+One projection step from rest is consistent with hydrostatics to within 1 % (test below): the pressure
+solve reproduces p = rho g (H - z) and the velocity update holds the column, at the walls and corners too.
+
+KNOWN FAILURE (issue 2 stays open): over time a closed tank does not stay at rest. Measured (2D, H = 0.2 m,
+10 particles deep, frames of 1/60 s): max |v| 0.02 m/s after 3 frames, 0.23 after 0.5 s, 0.48 after 1 s,
+1.0 after 2 s. One projection at fixed positions is contractive (power iteration 0.999 per step with walls),
+so the growth comes from the coupling of positions and the non-adjoint velocity reconstruction; a free blob
+without gravity gains kinetic energy too, more slowly. The card's band (spurious speed <= 1e-3 sqrt(gH))
+is not met; the test is strict-xfail so that it fails (XPASS) as soon as the tank settles.
 """
 
 import math
@@ -17,7 +21,26 @@ import newton_nonlocal as nn
 from newton_nonlocal.scenes import hydrostatic_tank_2d
 
 
-@pytest.mark.xfail(strict=True, reason="energy injection at solid corners, see module docstring and issue 2")
+def test_hydrostatic_column_one_projection():
+    """From rest, one substep: pressure within 1 % of rho g (H - z) below the top layer, |v| <= 0.1 g dt."""
+    b, info = hydrostatic_tank_2d(W=0.4, H=0.2, resolution=10)
+    m = b.finalize("cpu")
+    cfg = nn.SolverNonlocalSPH.Config(dimension=2, density_tolerance=1e-8, max_pressure_iterations=1000,
+                                      density_feedback=0.0)
+    solver = nn.SolverNonlocalSPH(m, cfg)
+    s0, s1 = m.state(), m.state()
+    dt, g, H, rho = 1e-3, 9.81, info["H"], 1000.0
+    solver.step(s0, s1, None, None, dt)
+    q = s1.particle_q.numpy()
+    p = s1.sph.pressure.numpy()
+    v = np.linalg.norm(s1.particle_qd.numpy(), axis=1)
+    below = q[:, 2] < H - info["spacing"]
+    err = np.abs(p[below] / (rho * g * (H - q[below, 2])) - 1.0)
+    assert err.max() < 0.01, err.max()
+    assert v.max() < 0.1 * g * dt, v.max() / (g * dt)
+
+
+@pytest.mark.xfail(strict=True, reason="a closed tank does not stay at rest yet; measurements in the module docstring")
 def test_hydrostatic_tank_rest():
     b, info = hydrostatic_tank_2d(W=0.4, H=0.2, resolution=10)
     m = b.finalize("cpu")

@@ -1,0 +1,24 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The examples run headless in test mode (``--viewer null --test``) on the CPU, as Newton tests its own."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+EXAMPLES = [
+    ("example_hydrostatic_tank.py", ["--num-frames", "30"]),
+    ("example_rotating_patch_2d.py", ["--num-frames", "50"]),
+    ("example_dam_break_3d.py", ["--num-frames", "10", "--spacing", "0.05"]),
+]
+
+
+@pytest.mark.parametrize("name,extra", EXAMPLES, ids=[e[0] for e in EXAMPLES])
+def test_example_runs(name, extra):
+    cmd = [sys.executable, os.path.join(ROOT, "examples", name), "--viewer", "null", "--test", "--device", "cpu",
+           "--quiet", *extra]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-4000:]
