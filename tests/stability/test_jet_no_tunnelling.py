@@ -16,7 +16,8 @@ def test_fast_jet_against_thin_box():
                      material=nn.WATER, velocity=(10.0, 0.0, 0.0), dimension=2)
     half = 0.15 * dx  # the sheet is 0.3 spacings thick
     wall_x = 0.1
-    b.add_shape_box(-1, xform=wp.transform((wall_x, 0.0, 0.0), wp.quat_identity()), hx=half, hy=0.5, hz=0.5,
+    # tall enough that the splash (10 m/s for 0.1 s) cannot go around it
+    b.add_shape_box(-1, xform=wp.transform((wall_x, 0.0, 0.0), wp.quat_identity()), hx=half, hy=0.5, hz=5.0,
                     label="thin_sheet")
     m = b.finalize("cpu")
     s = nn.SolverNonlocalSPH(m, nn.SolverNonlocalSPH.Config(dimension=2, cfl=1.0, max_substeps=8))
