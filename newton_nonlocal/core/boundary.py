@@ -260,7 +260,7 @@ def prototype_tables(spacing: float, h: float, dim: int, size: int = TABLE_SIZE)
     """Neighbourhood sums of the full-neighbourhood prototype particle (thesis eq. 85, 88).
 
     The prototype sits on a regular lattice of spacing ``spacing`` (the lattice the authoring helpers
-    sample). With ``w = W(r)`` (:func:`~newton_nonlocal.core.kernels.cubic_kernel_np`):
+    sample). With the pair weight ``w(r)`` (:func:`~newton_nonlocal.core.kernels.pair_weight_np`):
 
     - ``alpha0 = sum_j w``, ``A0 = sum_j w / r^2``, ``w0 = W(0)``;
     - the wall table, for a planar solid at distance ``d`` (normal ``n`` from the solid to the particle)

@@ -29,7 +29,6 @@ import warp as wp
 from ...core.boundary import ShapeSet, shape_query, table_lookup
 from ...core.kernels import cubic_kernel_derivative, pair_weight
 
-PARTICLE_ACTIVE = wp.constant(1)
 
 AIR_DIRICHLET = wp.constant(4.0)
 """Air pairs are ghosts with the mirrored pressure p_air = -p_i and the pair coefficient of a fluid pair
@@ -50,20 +49,6 @@ class Prototype:
     w0: float
     table: wp.array[wp.vec4]  # wall table (alpha_s, A_s, g_s, m_s) over d in [0, h]
     eps: float  # finite-difference step for shape normals [m]
-
-
-@wp.kernel
-def mark_fluid(
-    material: wp.array[wp.int32],
-    flags: wp.array[wp.int32],
-    inv_mass: wp.array[float],
-    active: wp.array[wp.int32],
-):
-    i = wp.tid()
-    a = 0
-    if material[i] >= 0 and (flags[i] & PARTICLE_ACTIVE) != 0 and inv_mass[i] > 0.0:
-        a = 1
-    active[i] = a
 
 
 @wp.kernel
