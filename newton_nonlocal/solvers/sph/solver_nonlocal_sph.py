@@ -196,7 +196,10 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         support_ratio: float = 2.2
         """Accuracy knob: kernel support radius h divided by the particle spacing."""
         density_tolerance: float = 1.0e-3
-        """Accuracy knob: the pressure solve stops when the RMS predicted relative density error is below this."""
+        """Accuracy knob: the pressure solve stops when the RMS predicted relative density error of the substep
+        is below this. A systematic error smaller than this per substep (a column at rest in its first substep,
+        the slow expansion of a rotating patch) is not corrected until it has accumulated to the tolerance;
+        use 1e-5 or less for scenes at rest or in tension (measured, docs/sph.md and docs/benchmarks.md)."""
         max_pressure_iterations: int = 100
         """Accuracy knob: cap on CG iterations per substep."""
         density_feedback: float = 1.0
@@ -210,7 +213,8 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         boundary_clearance: float = 0.5
         """Distance, in spacings, that particle centres keep from solid surfaces."""
         max_neighbors: int | None = None
-        """Neighbour list capacity per particle (default 48 in 3D, 24 in 2D); overflow is reported."""
+        """Neighbour list capacity per particle (default 64 in 3D, 24 in 2D); overflow is reported (48 overflowed
+        in a splashing 3D dam break at support_ratio 2.2: up to 54 neighbours, see docs/benchmarks.md)."""
         cpu_check_every: int = 4
         """On CPU, CG convergence is checked on the host every this many iterations (CUDA checks on device)."""
 
@@ -350,7 +354,7 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         self._host_iterations = 0
         self._host_max_iterations = 0
         self._x_ref = model.particle_q
-        cap = cfg.max_neighbors or (48 if cfg.dimension == 3 else 24)
+        cap = cfg.max_neighbors or (64 if cfg.dimension == 3 else 24)
         self.neighbors = NeighborList(n, cap, dev)
 
         self.pipeline = Pipeline()
