@@ -373,12 +373,6 @@ def pressure_matvec(
 
 
 @wp.kernel
-def jacobi_apply(diag_inv: wp.array[float], r: wp.array[float], y: wp.array[float], z: wp.array[float], alpha: float, beta: float):
-    i = wp.tid()
-    z[i] = alpha * diag_inv[i] * r[i] + beta * y[i]
-
-
-@wp.kernel
 def apply_pressure(
     x: wp.array[wp.vec3],
     v_star: wp.array[wp.vec3],
@@ -540,8 +534,8 @@ def advect_and_collide(
 
 
 @wp.kernel
-def accumulate_iterations(iters: wp.array[int], stats: wp.array[float]):
-    it = float(iters[0])
+def accumulate_iterations(pcg_scalars: wp.array[float], stats: wp.array[float]):
+    it = pcg_scalars[5]
     wp.atomic_add(stats, 1, it)
     wp.atomic_max(stats, 3, it)
 

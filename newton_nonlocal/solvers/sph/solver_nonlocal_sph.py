@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import warp as wp
-import warp.optim.linear
 from newton import Model, ModelBuilder
 from newton.solvers import SolverBase
 from newton.solvers.experimental.coupled import CouplingInterface
@@ -16,6 +15,7 @@ from newton.solvers.experimental.coupled import CouplingInterface
 from ...core.boundary import build_shape_set, prototype_tables
 from ...core.effects import Effect, Pipeline
 from ...core.neighbors import NeighborList
+from ...core.pcg import PCG
 from . import kernels
 
 __all__ = ["SolverNonlocalSPH"]
@@ -60,7 +60,7 @@ class _Viscosity(Effect):
 
 
 class _Pressure(Effect):
-    """Variational pressure projection (eq. 79-94), matrix-free Jacobi-preconditioned CG (always on)."""
+    """Variational pressure projection (eq. 79-94), matrix-free Jacobi-preconditioned CG (:class:`~newton_nonlocal.core.pcg.PCG`, always on)."""
 
     name = "pressure"
 
@@ -74,14 +74,70 @@ class _Pressure(Effect):
         self.diag_inv = wp.ones(n, dtype=float, device=dev)
         self.s = wp.zeros(n, dtype=float, device=dev)
         cfg = solver.config
-        self.operator = wp.optim.linear.LinearOperator((n, n), wp.float32, dev, self._matvec)
-        self.precond = wp.optim.linear.LinearOperator((n, n), wp.float32, dev, self._precond)
         self.atol = cfg.density_tolerance * math.sqrt(max(solver.fluid_count, 1)) / cfg.dimension
-        self.check_every = 0 if dev.is_cuda else max(int(cfg.cpu_check_every), 1)
-        self.cg = wp.optim.linear.cg(
-            self.operator, self.rhs, self.s, tol=0.0, atol=self.atol, maxiter=cfg.max_pressure_iterations,
-            M=self.precond, check_every=self.check_every, use_cuda_graph=True, run=False,
+        self.cg = PCG(n, dev, self._matvec, self.diag_inv, self.atol, cfg.max_pressure_iterations,
+                      launch=solver.pipeline.launcher(self.name))
+
+    def _matvec(self, x, y, z, alpha, beta):
+        s = self.solver
+        nl = s.neighbors
+        self.launch(
+            kernels.pressure_matvec,
+            dim=s._n,
+            inputs=[s._x_ref, nl.nbr, nl.n, nl.capacity, s._active, s._proto, self.a_air, self.b_inv, x, y, z,
+                    float(alpha), float(beta)],
+            device=s.device,
         )
+
+    def apply(self, ctx):
+        s = self.solver
+        self.launch(
+            kernels.external_forces,
+            dim=s._n,
+            inputs=[ctx.v, ctx.f, s.model.particle_inv_mass, s._world, s.model.gravity, s._active, s._timer],
+            outputs=[s._v_star],
+            device=s.device,
+        )
+
+
+class _Viscosity(Effect):
+    """Explicit pair viscosity; enabled only if some fluid material has ``viscosity > 0``."""
+
+    name = "viscosity"
+
+    def apply(self, ctx):
+        s = self.solver
+        nl = s.neighbors
+        self.launch(
+            kernels.viscosity_forces,
+            dim=s._n,
+            inputs=[
+                ctx.x, ctx.v, nl.nbr, nl.n, nl.capacity, s._active, s._material, s._mat_viscosity,
+                s.model.particle_mass, s._proto, s._timer,
+            ],
+            outputs=[s._v_star],
+            device=s.device,
+        )
+
+
+class _Pressure(Effect):
+    """Variational pressure projection (eq. 79-94), matrix-free Jacobi-preconditioned CG (:class:`~newton_nonlocal.core.pcg.PCG`, always on)."""
+
+    name = "pressure"
+
+    def __init__(self, solver):
+        super().__init__(solver)
+        n, dev = solver._n, solver.device
+        self.alpha_hat = wp.zeros(n, dtype=float, device=dev)
+        self.a_air = wp.zeros(n, dtype=float, device=dev)
+        self.b_inv = wp.zeros(n, dtype=float, device=dev)
+        self.rhs = wp.zeros(n, dtype=float, device=dev)
+        self.diag_inv = wp.ones(n, dtype=float, device=dev)
+        self.s = wp.zeros(n, dtype=float, device=dev)
+        cfg = solver.config
+        self.atol = cfg.density_tolerance * math.sqrt(max(solver.fluid_count, 1)) / cfg.dimension
+        self.cg = PCG(n, dev, self._matvec, self.diag_inv, self.atol, cfg.max_pressure_iterations,
+                      launch=solver.pipeline.launcher(self.name))
 
     def _matvec(self, x, y, z, alpha, beta):
         s = self.solver
@@ -121,12 +177,8 @@ class _Pressure(Effect):
             device=dev,
         )
         s._x_ref = ctx.x
-        out = self.cg()
-        if self.check_every == 0:
-            self.launch(kernels.accumulate_iterations, dim=1, inputs=[out[0], s._stats], device=dev)
-        else:
-            s._host_iterations += int(out[0])
-            s._host_max_iterations = max(s._host_max_iterations, int(out[0]))
+        self.cg.solve(self.rhs, self.s)
+        self.launch(kernels.accumulate_iterations, dim=1, inputs=[self.cg.scalars, s._stats], device=dev)
         self.launch(
             kernels.apply_pressure,
             dim=s._n,
@@ -215,8 +267,6 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         max_neighbors: int | None = None
         """Neighbour list capacity per particle (default 64 in 3D, 24 in 2D); overflow is reported (48 overflowed
         in a splashing 3D dam break at support_ratio 2.2: up to 54 neighbours, see docs/benchmarks.md)."""
-        cpu_check_every: int = 4
-        """On CPU, CG convergence is checked on the host every this many iterations (CUDA checks on device)."""
 
         def validate(self):
             def bad(name, msg):
@@ -351,8 +401,6 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         self._continue = wp.zeros(1, dtype=wp.int32, device=dev)
         self._vmax = wp.zeros(1, dtype=float, device=dev)
         self._stats = wp.zeros(8, dtype=float, device=dev)
-        self._host_iterations = 0
-        self._host_max_iterations = 0
         self._x_ref = model.particle_q
         cap = cfg.max_neighbors or (64 if cfg.dimension == 3 else 24)
         self.neighbors = NeighborList(n, cap, dev)
@@ -456,10 +504,8 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         """
         st = self._stats.numpy()
         sub = max(int(round(st[0])), 1)
-        it_total = st[1] + self._host_iterations
-        it_max = max(st[3], self._host_max_iterations)
-        self._host_iterations = 0
-        self._host_max_iterations = 0
+        it_total = st[1]
+        it_max = st[3]
         return {
             "substeps": int(round(st[0])),
             "pressure_iterations": int(it_total),

@@ -1,0 +1,131 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Jacobi-preconditioned conjugate gradient with device-side convergence (graph-capturable).
+
+The loop runs under :func:`warp.capture_while`: on CUDA it becomes a conditional graph node when the caller
+captures, and the iteration count never goes through the host. Dot products are plain atomic reductions
+(the tiled reductions of :mod:`warp.optim.linear` cost ~0.5 ms per call on the CPU backend, three quarters
+of a substep there). Used by every solver of the package (one place for the linear solver).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+__all__ = ["PCG"]
+
+# scalars: 0 rz, 1 pAp, 2 rr (new), 3 rz (new), 4 beta, 5 iterations, 6 atol^2
+_RZ, _PAP, _RR, _RZN, _BETA, _IT, _ATOL2 = 0, 1, 2, 3, 4, 5, 6
+
+
+@wp.kernel
+def _pcg_init(r: wp.array[float], dinv: wp.array[float], z: wp.array[float], p: wp.array[float],
+              scal: wp.array[float]):
+    i = wp.tid()
+    zi = dinv[i] * r[i]
+    z[i] = zi
+    p[i] = zi
+    wp.atomic_add(scal, _RZ, r[i] * zi)
+    wp.atomic_add(scal, _RR, r[i] * r[i])
+
+
+@wp.kernel
+def _pcg_start(scal: wp.array[float], maxiter: int, flag: wp.array[wp.int32]):
+    scal[_IT] = 0.0
+    if scal[_RR] > scal[_ATOL2] and maxiter > 0 and scal[_RZ] > 0.0:
+        flag[0] = 1
+    else:
+        flag[0] = 0
+
+
+@wp.kernel
+def _pcg_pap(p: wp.array[float], ap: wp.array[float], scal: wp.array[float]):
+    i = wp.tid()
+    wp.atomic_add(scal, _PAP, p[i] * ap[i])
+
+
+@wp.kernel
+def _pcg_update(p: wp.array[float], ap: wp.array[float], dinv: wp.array[float], x: wp.array[float],
+                r: wp.array[float], z: wp.array[float], scal: wp.array[float]):
+    i = wp.tid()
+    alpha = float(0.0)
+    if scal[_PAP] > 0.0:
+        alpha = scal[_RZ] / scal[_PAP]
+    x[i] = x[i] + alpha * p[i]
+    ri = r[i] - alpha * ap[i]
+    r[i] = ri
+    zi = dinv[i] * ri
+    z[i] = zi
+    wp.atomic_add(scal, _RR, ri * ri)
+    wp.atomic_add(scal, _RZN, ri * zi)
+
+
+@wp.kernel
+def _pcg_scalars(scal: wp.array[float], maxiter: int, flag: wp.array[wp.int32]):
+    it = scal[_IT] + 1.0
+    scal[_IT] = it
+    beta = float(0.0)
+    if scal[_RZ] > 0.0:
+        beta = scal[_RZN] / scal[_RZ]
+    scal[_BETA] = beta
+    scal[_RZ] = scal[_RZN]
+    if scal[_RR] > scal[_ATOL2] and int(it) < maxiter and scal[_PAP] > 0.0:
+        flag[0] = 1
+    else:
+        flag[0] = 0
+    scal[_PAP] = 0.0
+    scal[_RZN] = 0.0
+    scal[_RR] = 0.0
+
+
+@wp.kernel
+def _pcg_direction(z: wp.array[float], scal: wp.array[float], p: wp.array[float]):
+    i = wp.tid()
+    p[i] = z[i] + scal[_BETA] * p[i]
+
+
+class PCG:
+    """Solve ``A x = b`` for a symmetric positive definite matrix-free ``A`` with a Jacobi preconditioner.
+
+    Args:
+        n: system size.
+        device: Warp device.
+        matvec: ``matvec(x, y, z, alpha, beta)`` computing ``z = alpha A x + beta y`` (graph-capturable).
+        diag_inv: ``(n,)`` inverse diagonal of ``A`` (read at every solve; the caller refreshes it).
+        atol: stop when ``||b - A x||_2 <= atol``.
+        maxiter: iteration cap per solve.
+        launch: launcher used for every kernel (the effects pipeline counts launches through it).
+
+    Attributes:
+        iterations: ``(1,)``-slot of ``scalars`` holding the iteration count of the last solve (device).
+    """
+
+    def __init__(self, n: int, device, matvec, diag_inv: wp.array, atol: float, maxiter: int, launch=wp.launch):
+        self.n, self.device, self.matvec, self.diag_inv = n, device, matvec, diag_inv
+        self.maxiter = int(maxiter)
+        self.launch = launch
+        self.r = wp.zeros(n, dtype=float, device=device)
+        self.z = wp.zeros(n, dtype=float, device=device)
+        self.p = wp.zeros(n, dtype=float, device=device)
+        self.ap = wp.zeros(n, dtype=float, device=device)
+        self.scalars = wp.zeros(8, dtype=float, device=device)
+        self.flag = wp.zeros(1, dtype=wp.int32, device=device)
+        self._atol2 = float(atol) ** 2
+
+    def solve(self, b: wp.array, x: wp.array):
+        """Iterate from the initial guess ``x`` (updated in place). No host round trip."""
+        dev, n = self.device, self.n
+        self.scalars.zero_()
+        self.scalars[_ATOL2 : _ATOL2 + 1].fill_(self._atol2)
+        self.matvec(x, b, self.r, -1.0, 1.0)  # r = b - A x
+        self.launch(_pcg_init, dim=n, inputs=[self.r, self.diag_inv, self.z, self.p, self.scalars], device=dev)
+        self.launch(_pcg_start, dim=1, inputs=[self.scalars, self.maxiter, self.flag], device=dev)
+        wp.capture_while(self.flag, self._iterate, x=x)
+
+    def _iterate(self, x):
+        dev, n = self.device, self.n
+        self.matvec(self.p, self.ap, self.ap, 1.0, 0.0)
+        self.launch(_pcg_pap, dim=n, inputs=[self.p, self.ap, self.scalars], device=dev)
+        self.launch(_pcg_update, dim=n, inputs=[self.p, self.ap, self.diag_inv, x, self.r, self.z, self.scalars],
+                    device=dev)
+        self.launch(_pcg_scalars, dim=1, inputs=[self.scalars, self.maxiter, self.flag], device=dev)
+        self.launch(_pcg_direction, dim=n, inputs=[self.z, self.scalars, self.p], device=dev)
