@@ -41,6 +41,8 @@ class Effect:
         for v in vars(self).values():
             if isinstance(v, wp.array):
                 total += v.capacity
+            elif hasattr(v, "nbytes") and not isinstance(v, Effect) and v is not self.solver:
+                total += int(v.nbytes)
         return total
 
 

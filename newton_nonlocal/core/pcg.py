@@ -111,6 +111,11 @@ class PCG:
         self.flag = wp.zeros(1, dtype=wp.int32, device=device)
         self._atol2 = float(atol) ** 2
 
+    @property
+    def nbytes(self) -> int:
+        """Device bytes of the work vectors."""
+        return sum(a.capacity for a in (self.r, self.z, self.p, self.ap, self.scalars, self.flag))
+
     def solve(self, b: wp.array, x: wp.array):
         """Iterate from the initial guess ``x`` (updated in place). No host round trip."""
         dev, n = self.device, self.n
