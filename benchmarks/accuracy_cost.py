@@ -67,6 +67,7 @@ FULL = {
     "cfl": [0.8, 0.4, 0.2],
     "resolution": [15, 25, 40],
     "support_ratio": [2.0, 2.2, 2.6],
+    "relative_tolerance": [0.0, 0.1, 0.01],  # 0.1 is the default
 }
 # extra points outside the one-knob grid: (series label, overrides of the default point)
 FULL_EXTRA = [
@@ -89,6 +90,7 @@ def _defaults(base_n: int) -> dict:
         "cfl": c.cfl,
         "resolution": base_n,
         "support_ratio": c.support_ratio,
+        "relative_tolerance": c.relative_tolerance,
     }
 
 
@@ -279,7 +281,7 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
 
     fig, axes = plt.subplots(1, 2, figsize=(13, 5.8))
     markers = {"density_tolerance": "o", "max_pressure_iterations": "s", "cfl": "^", "resolution": "D",
-               "support_ratio": "v", "support_ratio, max_neighbors=40": "<"}
+               "support_ratio": "v", "support_ratio, max_neighbors=40": "<", "relative_tolerance": "P"}
     specs = [("front_rms_percent", "front RMS vs Koshizuka & Oka [%]"),
              ("mean_density_error_percent", "mean density error [%]")]
     d0 = next((r for r in rows if r["is_default"]), None)

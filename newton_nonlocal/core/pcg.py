@@ -29,8 +29,10 @@ def _pcg_init(r: wp.array[float], dinv: wp.array[float], z: wp.array[float], p: 
 
 
 @wp.kernel
-def _pcg_start(scal: wp.array[float], maxiter: int, flag: wp.array[wp.int32]):
+def _pcg_start(scal: wp.array[float], maxiter: int, rtol2: float, floor2: float, flag: wp.array[wp.int32]):
     scal[_IT] = 0.0
+    # stop at the tighter of the absolute tolerance and rtol times the initial residual, not below floor
+    scal[_ATOL2] = wp.max(wp.min(scal[_ATOL2], rtol2 * scal[_RR]), floor2)
     if scal[_RR] > scal[_ATOL2] and maxiter > 0 and scal[_RZ] > 0.0:
         flag[0] = 1
     else:
@@ -91,7 +93,8 @@ class PCG:
         device: Warp device.
         matvec: ``matvec(x, y, z, alpha, beta)`` computing ``z = alpha A x + beta y`` (graph-capturable).
         diag_inv: ``(n,)`` inverse diagonal of ``A`` (read at every solve; the caller refreshes it).
-        atol: stop when ``||b - A x||_2 <= atol``.
+        atol: stop when ``||b - A x||_2 <= atol`` ...
+        rtol: ... and ``<= rtol ||b - A x0||`` (0: off), whichever is tighter, but never below ``floor``.
         maxiter: iteration cap per solve.
         launch: launcher used for every kernel (the effects pipeline counts launches through it).
 
@@ -99,7 +102,8 @@ class PCG:
         iterations: ``(1,)``-slot of ``scalars`` holding the iteration count of the last solve (device).
     """
 
-    def __init__(self, n: int, device, matvec, diag_inv: wp.array, atol: float, maxiter: int, launch=wp.launch):
+    def __init__(self, n: int, device, matvec, diag_inv: wp.array, atol: float, maxiter: int, launch=wp.launch,
+                 rtol: float = 0.0, floor: float = 0.0):
         self.n, self.device, self.matvec, self.diag_inv = n, device, matvec, diag_inv
         self.maxiter = int(maxiter)
         self.launch = launch
@@ -110,6 +114,8 @@ class PCG:
         self.scalars = wp.zeros(8, dtype=float, device=device)
         self.flag = wp.zeros(1, dtype=wp.int32, device=device)
         self._atol2 = float(atol) ** 2
+        self._rtol2 = float(rtol) ** 2 if rtol > 0.0 else 1.0e30
+        self._floor2 = float(floor) ** 2
 
     @property
     def nbytes(self) -> int:
@@ -123,7 +129,8 @@ class PCG:
         self.scalars[_ATOL2 : _ATOL2 + 1].fill_(self._atol2)
         self.matvec(x, b, self.r, -1.0, 1.0)  # r = b - A x
         self.launch(_pcg_init, dim=n, inputs=[self.r, self.diag_inv, self.z, self.p, self.scalars], device=dev)
-        self.launch(_pcg_start, dim=1, inputs=[self.scalars, self.maxiter, self.flag], device=dev)
+        self.launch(_pcg_start, dim=1, inputs=[self.scalars, self.maxiter, self._rtol2, self._floor2, self.flag],
+                    device=dev)
         wp.capture_while(self.flag, self._iterate, x=x)
 
     def _iterate(self, x):

@@ -76,7 +76,8 @@ class _Pressure(Effect):
         cfg = solver.config
         self.atol = cfg.density_tolerance * math.sqrt(max(solver.fluid_count, 1)) / cfg.dimension
         self.cg = PCG(n, dev, self._matvec, self.diag_inv, self.atol, cfg.max_pressure_iterations,
-                      launch=solver.pipeline.launcher(self.name))
+                      launch=solver.pipeline.launcher(self.name), rtol=cfg.relative_tolerance,
+                      floor=1.0e-3 * self.atol)
 
     def _matvec(self, x, y, z, alpha, beta):
         s = self.solver
@@ -137,7 +138,8 @@ class _Pressure(Effect):
         cfg = solver.config
         self.atol = cfg.density_tolerance * math.sqrt(max(solver.fluid_count, 1)) / cfg.dimension
         self.cg = PCG(n, dev, self._matvec, self.diag_inv, self.atol, cfg.max_pressure_iterations,
-                      launch=solver.pipeline.launcher(self.name))
+                      launch=solver.pipeline.launcher(self.name), rtol=cfg.relative_tolerance,
+                      floor=1.0e-3 * self.atol)
 
     def _matvec(self, x, y, z, alpha, beta):
         s = self.solver
@@ -252,6 +254,10 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         is below this. A systematic error smaller than this per substep (a column at rest in its first substep,
         the slow expansion of a rotating patch) is not corrected until it has accumulated to the tolerance;
         use 1e-5 or less for scenes at rest or in tension (measured, docs/sph.md and docs/benchmarks.md)."""
+        relative_tolerance: float = 0.1
+        """Accuracy knob: the solve also reduces its initial residual by this factor (0: off), whichever of the
+        two criteria is tighter (never below 1e-3 x the absolute one). Catches systematic errors smaller than
+        ``density_tolerance`` per substep (a resting column's first substep, a rotating patch)."""
         max_pressure_iterations: int = 100
         """Accuracy knob: cap on CG iterations per substep."""
         density_feedback: float = 1.0
@@ -280,6 +286,8 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
                 bad("support_ratio", "must be in [1.5, 4] spacings")
             if not (self.density_tolerance > 0.0 and math.isfinite(self.density_tolerance)):
                 bad("density_tolerance", "must be a positive relative density error (e.g. 1e-3 = 0.1 %)")
+            if not (0.0 <= self.relative_tolerance < 1.0):
+                bad("relative_tolerance", "must be in [0, 1) (0 switches it off)")
             if self.max_pressure_iterations < 1:
                 bad("max_pressure_iterations", "must be >= 1")
             if not (0.0 <= self.density_feedback <= 1.0):
