@@ -4,18 +4,42 @@
 Public surface: solvers, materials and authoring helpers.
 """
 
-from .authoring import add_fluid_box, add_fluid_mesh, add_fluid_particles
-from .materials import WATER, FluidMaterial
-from .solvers import SolverNonlocalSPH
+from .authoring import (
+    add_cloth_grid,
+    add_cloth_mesh,
+    add_elastic_box,
+    add_elastic_mesh,
+    add_elastic_particles,
+    add_fluid_box,
+    add_fluid_mesh,
+    add_fluid_particles,
+    add_rod,
+    attach_particles,
+    pin_particles,
+)
+from .materials import CLOTH, RUBBER, WATER, ElasticMaterial, FluidMaterial
+from .solvers import SolverNonlocalSPH, SolverProjectivePeridynamics
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "CLOTH",
+    "RUBBER",
     "WATER",
+    "ElasticMaterial",
     "FluidMaterial",
     "SolverNonlocalSPH",
+    "SolverProjectivePeridynamics",
     "__version__",
+    "add_cloth_grid",
+    "add_cloth_mesh",
+    "add_elastic_box",
+    "add_elastic_mesh",
+    "add_elastic_particles",
     "add_fluid_box",
     "add_fluid_mesh",
     "add_fluid_particles",
+    "add_rod",
+    "attach_particles",
+    "pin_particles",
 ]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-__all__ = ["FluidMaterial", "WATER"]
+__all__ = ["CLOTH", "RUBBER", "WATER", "ElasticMaterial", "FluidMaterial"]
 
 
 def _check(owner: str, name: str, value, *, positive: bool = False, non_negative: bool = False, unit: str = ""):
@@ -64,3 +64,87 @@ class FluidMaterial:
 
 WATER = FluidMaterial(density=1000.0, viscosity=1.0e-3, name="water")
 """Water at 20 C."""
+
+
+@dataclass(frozen=True)
+class ElasticMaterial:
+    """An elastic solid, shell or rod for :class:`~newton_nonlocal.solvers.SolverProjectivePeridynamics`.
+
+    The solver maps ``youngs_modulus`` and ``poisson_ratio`` onto the nonlocal energy of thesis eq. 112
+    (plus, for solids whose ``poisson_ratio`` differs from the bond model's own value, a volumetric or a
+    deviatoric correction term; see docs/peridynamics.md) by calibrating on the particle lattice of the body
+    kind, so the same material gives the same modulus at any spacing and horizon.
+
+    What the model can represent (stated, not silently changed):
+
+    - solids: any ``poisson_ratio`` in (-1, 0.5) along the lattice axes (the bond energy alone gives 0.215 on
+      the default cubic lattice; the correction terms move it). The shear modulus carries the lattice's cubic
+      anisotropy of the bond term (measured and reported in docs/peridynamics.md).
+    - shells (one layer of particles): the in-plane Poisson ratio is the bond model's own (0.20 on the
+      square lattice); a different ``poisson_ratio`` is reported by the solver as not representable.
+    - rods: only the axial modulus is calibrated; bending and twist follow from the rod's rows of particles.
+
+    Args:
+        youngs_modulus: E [Pa] (rubber ~1e6-1e7, soft tissue ~1e4).
+        poisson_ratio: nu [-], in (-1, 0.5).
+        density: rho [kg/m^3].
+        damping: stiffness-proportional (Rayleigh) damping time alpha [s]: a deformation mode of angular
+            frequency omega gets the damping ratio alpha * omega / 2. Rigid motion is never damped.
+        deviatoric_fraction: share beta in [0, 1] of the thesis's deviatoric term (mu) in the bond stiffness
+            mu + lambda / 2. It does not change the response to homogeneous strain; it sets how strongly
+            non-affine deformation is resisted, which is the bending stiffness of shells and rods (thesis
+            fig. 42: "bending through mu"). Default 2/3 (mu = lambda).
+        friction: Coulomb friction coefficient against solids and other bodies [-].
+        name: label used in messages.
+
+    Raises:
+        ValueError / TypeError naming the field: non-positive or non-finite modulus or density, a Poisson ratio
+        outside (-1, 0.5), negative damping or friction, ``deviatoric_fraction`` outside [0, 1]; a density
+        outside [1, 25000] kg/m^3 or a modulus below 1 Pa is rejected as a likely unit error.
+    """
+
+    youngs_modulus: float = 1.0e6
+    poisson_ratio: float = 0.25
+    density: float = 1000.0
+    damping: float = 0.0
+    deviatoric_fraction: float = 2.0 / 3.0
+    friction: float = 0.5
+    name: str = "elastic"
+
+    def __post_init__(self):
+        owner = f"ElasticMaterial({self.name!r})"
+        e = _check(owner, "youngs_modulus", self.youngs_modulus, positive=True, unit="Pa")
+        if e < 1.0:
+            raise ValueError(f"{owner}.youngs_modulus = {e} Pa is below 1 Pa; moduli are in Pa (1 MPa = 1e6)")
+        nu = _check(owner, "poisson_ratio", self.poisson_ratio, unit="-")
+        if not (-1.0 < nu < 0.5):
+            raise ValueError(f"{owner}.poisson_ratio = {nu} is outside (-1, 0.5), the range of a stable isotropic solid")
+        d = _check(owner, "density", self.density, positive=True, unit="kg/m^3")
+        if d < 1.0 or d > 25000.0:
+            raise ValueError(f"{owner}.density = {d} kg/m^3 is outside [1, 25000] kg/m^3; densities are in kg/m^3")
+        _check(owner, "damping", self.damping, non_negative=True, unit="s")
+        b = _check(owner, "deviatoric_fraction", self.deviatoric_fraction, unit="-")
+        if not (0.0 <= b <= 1.0):
+            raise ValueError(f"{owner}.deviatoric_fraction = {b} must be in [0, 1]")
+        _check(owner, "friction", self.friction, non_negative=True, unit="-")
+
+    @property
+    def shear_modulus(self) -> float:
+        """mu = E / (2 (1 + nu)) [Pa]."""
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+
+    @property
+    def bulk_modulus(self) -> float:
+        """K = E / (3 (1 - 2 nu)) [Pa]."""
+        return self.youngs_modulus / (3.0 * (1.0 - 2.0 * self.poisson_ratio))
+
+    def as_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+RUBBER = ElasticMaterial(youngs_modulus=5.0e6, poisson_ratio=0.45, density=1100.0, damping=1.0e-3, name="rubber")
+"""Soft rubber."""
+
+CLOTH = ElasticMaterial(youngs_modulus=2.0e6, poisson_ratio=0.2, density=300.0, damping=2.0e-3,
+                        deviatoric_fraction=0.1, name="cloth")
+"""A light woven fabric (use with a shell thickness of ~1 mm)."""

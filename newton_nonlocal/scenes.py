@@ -12,10 +12,19 @@ import warp as wp
 
 import newton
 
-from .authoring import add_fluid_box
-from .materials import FluidMaterial
+from .authoring import add_elastic_box, add_fluid_box, pin_particles
+from .materials import ElasticMaterial, FluidMaterial
 
-__all__ = ["dam_break_2d", "dam_break_3d", "front_position", "hydrostatic_tank_2d", "load_reference_csv"]
+__all__ = [
+    "Cantilever",
+    "cantilever",
+    "dam_break_2d",
+    "dam_break_3d",
+    "elastica_reference",
+    "front_position",
+    "hydrostatic_tank_2d",
+    "load_reference_csv",
+]
 
 WATER_INVISCID = FluidMaterial(density=1000.0, viscosity=1.0e-3, name="water")
 
@@ -79,3 +88,61 @@ def load_reference_csv(name: str) -> np.ndarray:
     text = resources.files("newton_nonlocal").joinpath("data", name).read_text()
     rows = [r for r in csv.reader(line for line in text.splitlines() if line and not line.startswith("#"))]
     return np.array([[float(x) for x in r] for r in rows[1:]])
+
+
+# ============================================================================ cantilever (validation card 10)
+
+
+class Cantilever:
+    """A clamped-free square beam (validation card 10) and what its checks need.
+
+    Attributes:
+        builder: the Newton builder (call ``finalize``).
+        E [Pa], I [m^4], A [m^2], q [N/m] (self weight), L, t [m], spacing [m], omega1 [rad/s] (Euler-Bernoulli
+        first bending mode), tip (indices of the particles of the last cross-section), clamp (pinned particles).
+    """
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+    def tip_deflection(self, q: np.ndarray) -> tuple[float, float]:
+        """(v/L, u/L): downward deflection and shortening of the tip cross-section's centre from positions ``q``."""
+        x = q[self.tip]
+        return (float(-(x[:, 2].mean() - 0.5 * self.t) / self.L),
+                float((self.x_tip0 - x[:, 0].mean()) / self.L))
+
+
+def cantilever(*, b: float = 1.0, cells_across: int = 4, length: float = 0.2, thickness: float = 0.01,
+               density: float = 1000.0, poisson_ratio: float = 0.25, clamp_layers: int = 3, gravity: bool = True,
+               damping: float = 0.0) -> Cantilever:
+    """Card 10: a beam of length ``length`` and square section ``thickness`` along +x from a clamp at x = 0 (the
+    ``clamp_layers`` cross-sections at x < 0 are pinned), loaded by its own weight, with the modulus chosen so
+    that ``b = q L^3 / (E I)`` (b = 1: linear regime, b = 10: large deflection)."""
+    L, t = float(length), float(thickness)
+    I, A = t**4 / 12.0, t * t
+    q = density * 9.81 * A
+    E = q * L**3 / (b * I)
+    dx = t / cells_across
+    mat = ElasticMaterial(youngs_modulus=E, poisson_ratio=poisson_ratio, density=density, damping=damping,
+                          name=f"cantilever b={b:g}")
+    bld = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 if gravity else 0.0))
+    r = add_elastic_box(bld, lower=(-clamp_layers * dx, 0.0, 0.0), upper=(L, t, t), spacing=dx, material=mat)
+    q0 = np.asarray(bld.particle_q, dtype=np.float64)
+    clamp = [i for i in r if q0[i, 0] < 0.0]
+    pin_particles(bld, clamp)
+    tip = np.array([i for i in r if q0[i, 0] > L - dx], dtype=np.int64)
+    omega1 = 1.8751**2 * math.sqrt(E * I / (density * A * L**4))
+    return Cantilever(builder=bld, E=E, I=I, A=A, q=q, L=L, t=t, spacing=dx, omega1=omega1, tip=tip, clamp=clamp,
+                      x_tip0=float(q0[tip, 0].mean()), material=mat, b=b)
+
+
+def elastica_reference(load: str = "self_weight") -> dict[float, tuple[float, float, float]]:
+    """Card 10 elastica table: ``{parameter: (v/L, u/L, tip slope [rad])}`` for ``load`` = ``"self_weight"``
+    (b = q L^3 / EI) or ``"tip"`` (a = P L^2 / EI). Source: Bisshopp & Drucker 1945; Mattiasson 1981."""
+    out = {}
+    with resources.files("newton_nonlocal.data").joinpath("cantilever_elastica.csv").open() as f:
+        rows = [r for r in csv.reader(line for line in f if not line.startswith("#"))]
+    for r in rows[1:]:
+        if r[0] == load:
+            out[float(r[1])] = (float(r[2]), float(r[3]), float(r[4]))
+    return out

@@ -30,6 +30,7 @@ __all__ = [
     "build_shape_set",
     "prototype_tables",
     "shape_query",
+    "sweep_shape",
     "table_lookup",
 ]
 
@@ -242,6 +243,36 @@ def shape_query(shapes: ShapeSet, k: int, x: wp.vec3, world: int, max_dist: floa
         cp_w = x - d * n
         v = wp.spatial_top(qd) + wp.cross(wp.spatial_bottom(qd), cp_w - com)
     return 1, d, n, v
+
+
+@wp.func
+def sweep_shape(shapes: ShapeSet, k: int, x0: wp.vec3, x1: wp.vec3, world: int, reach: float, clearance: float,
+                eps: float):
+    """End point of the path ``x0 -> x1`` [m] stopped where it first comes within ``clearance / 4`` of shape ``k``.
+
+    The path is sphere-traced on the shape's unsigned distance (at most 16 steps), so a point cannot cross a
+    sheet thinner than its displacement (no tunnelling). Returns ``x1`` when the path stays clear.
+    """
+    seg = x1 - x0
+    L = wp.length(seg)
+    if L <= 1.0e-12:
+        return x1
+    dirn = seg / L
+    t = float(0.0)
+    for it in range(16):
+        hh, dd, nn, vv = shape_query(shapes, k, x0 + t * dirn, world, reach, eps)
+        if hh == 0:
+            t = L
+            break
+        step = wp.abs(dd) - 0.25 * clearance
+        if step <= 0.0:
+            break
+        t = t + step
+        if t >= L:
+            break
+    if t < L:
+        return x0 + t * dirn
+    return x1
 
 
 @wp.func

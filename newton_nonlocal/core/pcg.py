@@ -13,8 +13,14 @@ import warp as wp
 
 __all__ = ["PCG"]
 
-# scalars: 0 rz, 1 pAp, 2 rr (new), 3 rz (new), 4 beta, 5 iterations, 6 atol^2
-_RZ, _PAP, _RR, _RZN, _BETA, _IT, _ATOL2 = 0, 1, 2, 3, 4, 5, 6
+# scalars: 0 rz, 1 pAp, 2 rr (new), 3 rz (new), 4 beta, 5 iterations, 6 atol^2, 7 b.b
+_RZ, _PAP, _RR, _RZN, _BETA, _IT, _ATOL2, _BB = 0, 1, 2, 3, 4, 5, 6, 7
+
+
+@wp.kernel
+def _pcg_bnorm(b: wp.array[float], scal: wp.array[float]):
+    i = wp.tid()
+    wp.atomic_add(scal, _BB, b[i] * b[i])
 
 
 @wp.kernel
@@ -29,10 +35,12 @@ def _pcg_init(r: wp.array[float], dinv: wp.array[float], z: wp.array[float], p: 
 
 
 @wp.kernel
-def _pcg_start(scal: wp.array[float], maxiter: int, rtol2: float, floor2: float, flag: wp.array[wp.int32]):
+def _pcg_start(scal: wp.array[float], maxiter: int, rtol2: float, floor2: float, btol2: float,
+               flag: wp.array[wp.int32]):
     scal[_IT] = 0.0
     # stop at the tighter of the absolute tolerance and rtol times the initial residual, not below floor
-    scal[_ATOL2] = wp.max(wp.min(scal[_ATOL2], rtol2 * scal[_RR]), floor2)
+    # nor below btol |b| (the round-off level of the right-hand side)
+    scal[_ATOL2] = wp.max(wp.max(wp.min(scal[_ATOL2], rtol2 * scal[_RR]), floor2), btol2 * scal[_BB])
     if scal[_RR] > scal[_ATOL2] and maxiter > 0 and scal[_RZ] > 0.0:
         flag[0] = 1
     else:
@@ -94,7 +102,8 @@ class PCG:
         matvec: ``matvec(x, y, z, alpha, beta)`` computing ``z = alpha A x + beta y`` (graph-capturable).
         diag_inv: ``(n,)`` inverse diagonal of ``A`` (read at every solve; the caller refreshes it).
         atol: stop when ``||b - A x||_2 <= atol`` ...
-        rtol: ... and ``<= rtol ||b - A x0||`` (0: off), whichever is tighter, but never below ``floor``.
+        rtol: ... and ``<= rtol ||b - A x0||`` (0: off), whichever is tighter, but never below ``floor``
+            nor below ``btol ||b||`` (the round-off level of a float32 right-hand side; 0: off).
         maxiter: iteration cap per solve.
         launch: launcher used for every kernel (the effects pipeline counts launches through it).
 
@@ -103,7 +112,7 @@ class PCG:
     """
 
     def __init__(self, n: int, device, matvec, diag_inv: wp.array, atol: float, maxiter: int, launch=wp.launch,
-                 rtol: float = 0.0, floor: float = 0.0):
+                 rtol: float = 0.0, floor: float = 0.0, btol: float = 0.0):
         self.n, self.device, self.matvec, self.diag_inv = n, device, matvec, diag_inv
         self.maxiter = int(maxiter)
         self.launch = launch
@@ -116,6 +125,7 @@ class PCG:
         self._atol2 = float(atol) ** 2
         self._rtol2 = float(rtol) ** 2 if rtol > 0.0 else 1.0e30
         self._floor2 = float(floor) ** 2
+        self._btol2 = float(btol) ** 2
 
     @property
     def nbytes(self) -> int:
@@ -127,9 +137,11 @@ class PCG:
         dev, n = self.device, self.n
         self.scalars.zero_()
         self.scalars[_ATOL2 : _ATOL2 + 1].fill_(self._atol2)
+        if self._btol2 > 0.0:
+            self.launch(_pcg_bnorm, dim=n, inputs=[b, self.scalars], device=dev)
         self.matvec(x, b, self.r, -1.0, 1.0)  # r = b - A x
         self.launch(_pcg_init, dim=n, inputs=[self.r, self.diag_inv, self.z, self.p, self.scalars], device=dev)
-        self.launch(_pcg_start, dim=1, inputs=[self.scalars, self.maxiter, self._rtol2, self._floor2, self.flag],
+        self.launch(_pcg_start, dim=1, inputs=[self.scalars, self.maxiter, self._rtol2, self._floor2, self._btol2, self.flag],
                     device=dev)
         wp.capture_while(self.flag, self._iterate, x=x)
 

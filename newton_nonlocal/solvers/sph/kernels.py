@@ -26,7 +26,7 @@ printed eq. (83) has the opposite sign of ``n_ij``.
 
 import warp as wp
 
-from ...core.boundary import ShapeSet, shape_query, table_lookup
+from ...core.boundary import ShapeSet, shape_query, sweep_shape, table_lookup
 from ...core.kernels import cubic_kernel_derivative, pair_weight
 
 
@@ -500,25 +500,7 @@ def advect_and_collide(
         hit, d0, n0, vs0 = shape_query(shapes, k, x0, wi, reach, proto.eps)
         if hit == 0:
             continue
-        # sphere-trace x0 -> x1 on |sdf|
-        seg = x1 - x0
-        L = wp.length(seg)
-        if L > 1.0e-12:
-            dirn = seg / L
-            t = float(0.0)
-            for it in range(16):
-                hh, dd, nn, vv = shape_query(shapes, k, x0 + t * dirn, wi, reach, proto.eps)
-                if hh == 0:
-                    t = L
-                    break
-                step = wp.abs(dd) - 0.25 * clearance
-                if step <= 0.0:
-                    break
-                t = t + step
-                if t >= L:
-                    break
-            if t < L:
-                x1 = x0 + t * dirn
+        x1 = sweep_shape(shapes, k, x0, x1, wi, reach, clearance, proto.eps)
         hit1, d1, n1, vs1 = shape_query(shapes, k, x1, wi, reach, proto.eps)
         if hit1 == 0:
             continue

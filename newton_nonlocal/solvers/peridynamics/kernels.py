@@ -1,0 +1,668 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Warp kernels of :class:`SolverProjectivePeridynamics` (He 2017, thesis ch. 5.3, eq. 110-116).
+
+Notation, per particle ``i`` and bond ``b = (i -> j)`` of its horizon:
+
+- ``xi = X_j - X_i`` the rest bond [m], ``r = |xi|``; ``Y = y_j - y_i`` the current bond;
+- ``F_i = (sum_j V_j Y (x) xi) K_i^-1`` with ``K_i = sum_j V_j xi (x) xi`` (regularised), the nonlocal
+  deformation gradient of the local step (thesis fig. 37), with inversion recovery (see :func:`local_step`);
+- the energy of ``i``'s view of the bond (eq. 112, extended by the correction terms of
+  :mod:`.calibration`) is ``V_i V_j / r^2 * a_i ||Y - t_i||^2`` with ``a_i = mu_i + lambda_i / 2 + kv_i + kd_i``
+  and the target (eq. 114-115, the "directions" of the local step)
+
+      t_i = (mu_i r Dir(F_i xi) + lambda_i / 2 r Dir(Y) + G_i xi) / a_i,   G_i = kv_i F_i / J^(1/3) + kd_i J^(1/3) R_i
+
+- the global step (eq. 116) solves, with ``k_i = 2 V_i V_j a_i (1 + alpha_i / h) / r^2`` and the bond's damped
+  target ``(t_i + alpha_i / h |Y_n| Dir(Y)) / (1 + alpha_i / h)`` (``Y_n`` the bond at the start of the step:
+  a dashpot on the bond length, which never damps rigid motion):
+
+      (m_i / h^2 + sum_j K_ij) y_i - sum_j K_ij y_j = m_i / h^2 y*_i - sum_j (k_i t~_i + k_j t~_j),  K_ij = k_i + k_j
+
+  whose matrix is symmetric positive definite and constant while bonds and ``h`` are; ``j``'s view enters
+  with ``t_j(-xi, -Y) = -t_j(xi, Y)``.
+"""
+
+import warp as wp
+
+from ...core.boundary import ShapeSet, shape_query, sweep_shape
+
+# stats slots
+ST_NAN, ST_INVERTED, ST_ITER, ST_CONTACTS, ST_UPDATE = 0, 1, 2, 3, 4
+# iteration scalars: 0 iteration k, 1 omega, 2 max update of the last iteration [m]
+SC_K, SC_OMEGA, SC_UPDATE = 0, 1, 2
+
+
+@wp.func
+def safe_dir(v: wp.vec3, fallback: wp.vec3) -> wp.vec3:
+    l = wp.length(v)
+    if l > 1.0e-12:
+        return v / l
+    return fallback
+
+
+@wp.func
+def bond_target(F: wp.mat33, G: wp.mat33, coef: wp.vec4, xi: wp.vec3, r: float, Y: wp.vec3) -> wp.vec3:
+    """``a t`` of one view of a bond (un-normalised target, see module doc); ``coef = (mu, lambda, kv, kd)``."""
+    fallback = xi / r
+    dy = safe_dir(Y, fallback)
+    dstar = safe_dir(F * xi, dy)
+    return coef[0] * r * dstar + 0.5 * coef[1] * r * dy + G * xi
+
+
+@wp.func
+def coef_sum(coef: wp.vec4) -> float:
+    return coef[0] + 0.5 * coef[1] + coef[2] + coef[3]
+
+
+@wp.kernel
+def count_bonds(
+    grid: wp.uint64,
+    rest: wp.array[wp.vec3],
+    world: wp.array[wp.int32],
+    body: wp.array[wp.int32],
+    horizon: wp.array[float],
+    active: wp.array[wp.int32],
+    max_horizon: float,
+    count: wp.array[wp.int32],
+):
+    """Bonds of ``i``: active particles of the same world and body within ``max(delta_i, delta_j)`` [m] at rest."""
+    i = wp.tid()
+    n = int(0)
+    if active[i] != 0:
+        xi = rest[i]
+        q = wp.hash_grid_query(grid, xi, max_horizon, world[i])
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if j == i or active[j] == 0 or body[j] != body[i]:
+                continue
+            d = wp.max(horizon[i], horizon[j])
+            if wp.length_sq(rest[j] - xi) <= d * d:
+                n += 1
+    count[i] = n
+
+
+@wp.kernel
+def fill_bonds(
+    grid: wp.uint64,
+    rest: wp.array[wp.vec3],
+    world: wp.array[wp.int32],
+    body: wp.array[wp.int32],
+    horizon: wp.array[float],
+    active: wp.array[wp.int32],
+    max_horizon: float,
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+):
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    n = bond_start[i]
+    xi = rest[i]
+    q = wp.hash_grid_query(grid, xi, max_horizon, world[i])
+    j = int(0)
+    while wp.hash_grid_query_next(q, j):
+        if j == i or active[j] == 0 or body[j] != body[i]:
+            continue
+        d = wp.max(horizon[i], horizon[j])
+        if wp.length_sq(rest[j] - xi) <= d * d:
+            bond_j[n] = j
+            n += 1
+
+
+@wp.kernel
+def shape_matrices(
+    rest: wp.array[wp.vec3],
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    vol: wp.array[float],
+    regularization: float,
+    bond_xi: wp.array[wp.vec3],
+    kinv: wp.array[wp.mat33],
+    w0: wp.array[float],
+):
+    """Rest bonds ``xi`` from the rest positions, ``K_i^-1`` (Tikhonov-regularised: shells and rods have a
+    rank-deficient ``K``; the regulariser only affects directions no bond spans) and ``W0_i = sum_j V_j``."""
+    i = wp.tid()
+    K = wp.mat33(0.0)
+    s = float(0.0)
+    for b in range(bond_start[i], bond_start[i + 1]):
+        j = bond_j[b]
+        xi = rest[j] - rest[i]
+        bond_xi[b] = xi
+        K += vol[j] * wp.outer(xi, xi)
+        s += vol[j]
+    tr = K[0, 0] + K[1, 1] + K[2, 2]
+    if tr > 0.0:
+        K += (regularization * tr) * wp.identity(n=3, dtype=float)
+        kinv[i] = wp.inverse(K)
+    else:
+        kinv[i] = wp.mat33(0.0)
+    w0[i] = s
+
+
+@wp.kernel
+def predict(
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    f: wp.array[wp.vec3],
+    inv_mass: wp.array[float],
+    world: wp.array[wp.int32],
+    gravity: wp.array[wp.vec3],
+    active: wp.array[wp.int32],
+    attach_body: wp.array[wp.int32],
+    attach_offset: wp.array[wp.vec3],
+    body_q: wp.array[wp.transform],
+    use_attach: int,
+    h: float,
+    x_n: wp.array[wp.vec3],
+    y_star: wp.array[wp.vec3],
+    y0: wp.array[wp.vec3],
+):
+    """Inertial prediction ``y* = x + h v + h^2 (g + f/m)``; the iterations start from ``x + h v`` so that a
+    static equilibrium is a fixed point of the step at any iteration count. Kinematic particles (mass 0) move
+    with their velocity; attached ones follow their body (``body_q`` of the step's input state)."""
+    i = wp.tid()
+    xi = x[i]
+    x_n[i] = xi
+    if active[i] == 0:
+        y_star[i] = xi
+        y0[i] = xi
+        return
+    p = xi + h * v[i]
+    if use_attach != 0:
+        b = attach_body[i]
+        if b >= 0:
+            p = wp.transform_point(body_q[b], attach_offset[i])
+            y_star[i] = p
+            y0[i] = p
+            return
+    w = world[i]
+    if w < 0:
+        w = 0
+    im = inv_mass[i]
+    y0[i] = p
+    if im > 0.0:
+        y_star[i] = p + h * h * (gravity[w] + f[i] * im)
+    else:
+        y_star[i] = p
+
+
+@wp.kernel
+def local_step(
+    y_buf: wp.array2d[wp.vec3],
+    scal: wp.array[float],
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    vol: wp.array[float],
+    kinv: wp.array[wp.mat33],
+    kind: wp.array[wp.int32],
+    coef: wp.array[wp.vec4],
+    active: wp.array[wp.int32],
+    floor: float,
+    F_out: wp.array[wp.mat33],
+    G_out: wp.array[wp.mat33],
+    stats: wp.array[float],
+):
+    """Local step: ``F_i`` from the current iterate ``y_buf[k % 3]``, inversion recovery, and ``G_i``.
+
+    Inversion recovery (thesis text after eq. 116): the thesis swaps two rows of ``F`` when ``det F < 0``.
+    We use the rotation-variant SVD ``F = U diag(s) V^T`` (det U = det V = 1) and clamp every singular value
+    to at least ``floor`` - a reflected (s3 < 0) or fully flattened (s3 ~ 0) neighbourhood then gets targets
+    that point out of the flat configuration, on the side that restores its orientation. Done for solids and
+    rods (full-rank ``K``); shells have no thickness direction to invert.
+    """
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    c = int(scal[SC_K]) % 3
+    yi = y_buf[c, i]
+    A = wp.mat33(0.0)
+    for b in range(bond_start[i], bond_start[i + 1]):
+        j = bond_j[b]
+        A += vol[j] * wp.outer(y_buf[c, j] - yi, bond_xi[b])
+    F = A * kinv[i]
+    cf = coef[i]
+    G = wp.mat33(0.0)
+    if kind[i] != 2:
+        U = wp.mat33()
+        s = wp.vec3()
+        V = wp.mat33()
+        wp.svd3(F, U, s, V)
+        if wp.determinant(U) < 0.0:
+            U = U * wp.diag(wp.vec3(1.0, 1.0, -1.0))
+            s = wp.vec3(s[0], s[1], -s[2])
+        if wp.determinant(V) < 0.0:
+            V = V * wp.diag(wp.vec3(1.0, 1.0, -1.0))
+            s = wp.vec3(s[0], s[1], -s[2])
+        if s[2] < 0.0 or s[1] < 0.0 or s[0] < 0.0:
+            wp.atomic_add(stats, ST_INVERTED, 1.0)
+        s = wp.vec3(wp.max(s[0], floor), wp.max(s[1], floor), wp.max(s[2], floor))
+        F = U * wp.diag(s) * wp.transpose(V)
+        if cf[2] > 0.0 or cf[3] > 0.0:
+            J = s[0] * s[1] * s[2]
+            j3 = wp.pow(J, 1.0 / 3.0)
+            G = (cf[2] / j3) * F + (cf[3] * j3) * (U * wp.transpose(V))
+    F_out[i] = F
+    G_out[i] = G
+
+
+@wp.func
+def bond_rhs(
+    i: int,
+    j: int,
+    xi: wp.vec3,
+    Y: wp.vec3,
+    Yn: wp.vec3,
+    vol: wp.array[float],
+    coef: wp.array[wp.vec4],
+    damp: wp.array[float],
+    F: wp.array[wp.mat33],
+    G: wp.array[wp.mat33],
+    inv_h: float,
+):
+    """``(K_ij, k_i t~_i + k_j t~_j)`` of one bond seen from ``i`` (see module doc)."""
+    r = wp.length(xi)
+    w = 2.0 * vol[i] * vol[j] / (r * r)
+    ci = coef[i]
+    cj = coef[j]
+    ai = coef_sum(ci) * w
+    aj = coef_sum(cj) * w
+    di = damp[i] * inv_h
+    dj = damp[j] * inv_h
+    # damping acts on the rate of change of the bond length only (a dashpot along the bond), so rigid
+    # translation and rotation are never damped
+    yn = wp.length(Yn) * safe_dir(Y, xi / r)
+    ti = bond_target(F[i], G[i], ci, xi, r, Y) * w + (ai * di) * yn
+    tj = bond_target(F[j], G[j], cj, xi, r, Y) * w + (aj * dj) * yn
+    return ai * (1.0 + di) + aj * (1.0 + dj), ti + tj
+
+
+@wp.func
+def project_out(shapes: ShapeSet, x: wp.vec3, world: int, radius: float, eps: float):
+    """Push ``x`` out of every colliding shape to keep ``radius`` [m] clearance; returns (x, touching)."""
+    touch = int(0)
+    for k in range(shapes.count):
+        hit, d, n, vs = shape_query(shapes, k, x, world, radius, eps)
+        if hit != 0 and d < radius:
+            x = x + (radius - d) * n
+            touch = 1
+    return x, touch
+
+
+@wp.kernel
+def jacobi_step(
+    y_buf: wp.array2d[wp.vec3],
+    scal: wp.array[float],
+    x_n: wp.array[wp.vec3],
+    y_star: wp.array[wp.vec3],
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    vol: wp.array[float],
+    coef: wp.array[wp.vec4],
+    damp: wp.array[float],
+    F: wp.array[wp.mat33],
+    G: wp.array[wp.mat33],
+    mass: wp.array[float],
+    inv_mass: wp.array[float],
+    active: wp.array[wp.int32],
+    collide: wp.array[wp.int32],
+    radius: wp.array[float],
+    world: wp.array[wp.int32],
+    shapes: ShapeSet,
+    eps: float,
+    h: float,
+    gamma: float,
+    stats: wp.array[float],
+):
+    """One Jacobi sweep of the global step (eq. 116) from ``y_buf[k % 3]`` into ``y_buf[(k+1) % 3]``, with the
+    Chebyshev semi-iterative acceleration of Wang 2015 (``omega`` in ``scal``; 1 = plain Jacobi):
+    ``y_next = omega (gamma (y_hat - y_k) + y_k - y_prev) + y_prev``, then projection out of solids."""
+    i = wp.tid()
+    k = int(scal[SC_K])
+    c = k % 3
+    p = (k + 2) % 3
+    nx = (k + 1) % 3
+    yi = y_buf[c, i]
+    if active[i] == 0 or inv_mass[i] == 0.0:
+        y_buf[nx, i] = yi
+        return
+    inv_h = 1.0 / h
+    m_h2 = mass[i] * inv_h * inv_h
+    diag = m_h2
+    rhs = m_h2 * y_star[i]
+    xni = x_n[i]
+    for b in range(bond_start[i], bond_start[i + 1]):
+        j = bond_j[b]
+        yj = y_buf[c, j]
+        Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h)
+        diag += Kij
+        rhs += Kij * yj - t
+    y_hat = rhs / diag
+    omega = scal[SC_OMEGA]
+    y_new = omega * (gamma * (y_hat - yi) + yi - y_buf[p, i]) + y_buf[p, i]
+    if collide[i] != 0:
+        y_new, touch = project_out(shapes, y_new, world[i], radius[i], eps)
+    if not (wp.isfinite(y_new[0]) and wp.isfinite(y_new[1]) and wp.isfinite(y_new[2])):
+        wp.atomic_add(stats, ST_NAN, 1.0)
+    wp.atomic_max(scal, SC_UPDATE, wp.length(y_new - yi))
+    y_buf[nx, i] = y_new
+
+
+@wp.kernel
+def next_iteration(scal: wp.array[float], rho: float, cheb_start: int, use_cheb: int, max_iter: int,
+                   tol: float, stats: wp.array[float], flag: wp.array[wp.int32]):
+    """Advance the iteration counter and the Chebyshev weight; stop at ``max_iter`` or when the largest update
+    of the last sweep is below ``tol`` [m] (0: never early)."""
+    k = scal[SC_K] + 1.0
+    scal[SC_K] = k
+    stats[ST_ITER] = stats[ST_ITER] + 1.0
+    stats[ST_UPDATE] = scal[SC_UPDATE]
+    # omega for the next sweep (index k)
+    kk = int(k)
+    om = float(1.0)
+    if use_cheb != 0 and kk >= cheb_start:
+        if kk == cheb_start:
+            om = 2.0 / (2.0 - rho * rho)
+        else:
+            om = 4.0 / (4.0 - rho * rho * scal[SC_OMEGA])
+    scal[SC_OMEGA] = om
+    go = int(1)
+    if kk >= max_iter:
+        go = 0
+    if tol > 0.0 and scal[SC_UPDATE] < tol:
+        go = 0
+    scal[SC_UPDATE] = 0.0
+    flag[0] = go
+
+
+@wp.kernel
+def start_iterations(y0: wp.array[wp.vec3], scal: wp.array[float], y_buf: wp.array2d[wp.vec3]):
+    i = wp.tid()
+    y_buf[0, i] = y0[i]
+    y_buf[2, i] = y0[i]
+    if i == 0:
+        scal[SC_K] = 0.0
+        scal[SC_OMEGA] = 1.0
+        scal[SC_UPDATE] = 0.0
+
+
+@wp.kernel
+def self_contact(
+    grid: wp.uint64,
+    y_in: wp.array[wp.vec3],
+    x_n: wp.array[wp.vec3],
+    body: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    collide: wp.array[wp.int32],
+    inv_mass: wp.array[float],
+    radius: wp.array[float],
+    fric: wp.array[float],
+    world: wp.array[wp.int32],
+    max_radius: float,
+    stats: wp.array[float],
+    y_out: wp.array[wp.vec3],
+):
+    """Contact between particles of different bodies (position-based, Jacobi-averaged, with Coulomb friction
+    on the relative tangential displacement of the step)."""
+    i = wp.tid()
+    yi = y_in[i]
+    if active[i] == 0 or collide[i] == 0 or inv_mass[i] == 0.0:
+        y_out[i] = yi
+        return
+    dsum = wp.vec3(0.0)
+    cnt = int(0)
+    q = wp.hash_grid_query(grid, yi, radius[i] + max_radius, world[i])
+    j = int(0)
+    while wp.hash_grid_query_next(q, j):
+        if j == i or body[j] == body[i] or active[j] == 0 or collide[j] == 0:
+            continue
+        dvec = yi - y_in[j]
+        d = wp.length(dvec)
+        rr = radius[i] + radius[j]
+        if d >= rr or d < 1.0e-12:
+            continue
+        n = dvec / d
+        wi = inv_mass[i]
+        wj = inv_mass[j]
+        share = wi / (wi + wj)
+        pen = (rr - d) * share
+        dn = pen * n
+        # friction: relative tangential motion over the step
+        rel = (yi - x_n[i]) - (y_in[j] - x_n[j])
+        rt = rel - wp.dot(rel, n) * n
+        lt = wp.length(rt)
+        mu = 0.5 * (fric[i] + fric[j])
+        if lt > 1.0e-12:
+            dn = dn - wp.min(1.0, mu * pen / lt) * share * rt
+        dsum += dn
+        cnt += 1
+    if cnt > 0:
+        wp.atomic_add(stats, ST_CONTACTS, float(cnt))
+        y_out[i] = yi + dsum / float(cnt)
+    else:
+        y_out[i] = yi
+
+
+@wp.kernel
+def finalize(
+    y_buf: wp.array2d[wp.vec3],
+    scal: wp.array[float],
+    x_n: wp.array[wp.vec3],
+    y_star: wp.array[wp.vec3],
+    active: wp.array[wp.int32],
+    collide: wp.array[wp.int32],
+    inv_mass: wp.array[float],
+    radius: wp.array[float],
+    fric: wp.array[float],
+    world: wp.array[wp.int32],
+    shapes: ShapeSet,
+    eps: float,
+    h: float,
+    drag: float,
+    x_out: wp.array[wp.vec3],
+    v_out: wp.array[wp.vec3],
+    stats: wp.array[float],
+):
+    """Swept collision of the step's path (no tunnelling), Coulomb friction against solids and the velocity
+    update ``v = (y - x_n) / (h (1 + h drag))`` (``drag`` [1/s]: optional mass-proportional damping)."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    c = int(scal[SC_K]) % 3
+    y = y_buf[c, i]
+    x0 = x_n[i]
+    if collide[i] != 0 and inv_mass[i] > 0.0:
+        wi = world[i]
+        reach = wp.length(y - x0) + radius[i]
+        for k in range(shapes.count):
+            hit0, d0, n0, vs0 = shape_query(shapes, k, x0, wi, reach, eps)
+            if hit0 == 0:
+                continue
+            y = sweep_shape(shapes, k, x0, y, wi, reach, radius[i], eps)
+            hit, d, n, vs = shape_query(shapes, k, y, wi, radius[i] * 1.01, eps)
+            if hit == 0:
+                continue
+            if d < radius[i]:
+                y = y + (radius[i] - d) * n
+            # Coulomb friction: normal motion blocked this step bounds the tangential slip removed
+            free = y_star[i] - x0 - h * vs
+            blocked = wp.max(0.0, -wp.dot(free, n)) - wp.max(0.0, -wp.dot(y - x0 - h * vs, n))
+            rel = y - x0 - h * vs
+            rt = rel - wp.dot(rel, n) * n
+            lt = wp.length(rt)
+            if lt > 1.0e-12 and blocked > 0.0:
+                y = y - wp.min(1.0, fric[i] * blocked / lt) * rt
+    x_out[i] = y
+    v_out[i] = (y - x0) / (h * (1.0 + h * drag))
+
+
+# ----------------------------------------------------------------------------- exact solve (CG) and residual
+
+
+@wp.kernel
+def global_rhs(
+    y_buf: wp.array2d[wp.vec3],
+    scal: wp.array[float],
+    x_n: wp.array[wp.vec3],
+    y_star: wp.array[wp.vec3],
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    vol: wp.array[float],
+    coef: wp.array[wp.vec4],
+    damp: wp.array[float],
+    F: wp.array[wp.mat33],
+    G: wp.array[wp.mat33],
+    mass: wp.array[float],
+    inv_mass: wp.array[float],
+    active: wp.array[wp.int32],
+    h: float,
+    b_out: wp.array[float],
+    x_out: wp.array[float],
+    diag_inv: wp.array[float],
+):
+    """Right-hand side of the global step for fixed targets (eq. 116) as a flat ``3n`` vector; fixed
+    (kinematic, inactive) particles are eliminated: their rows are identities and their known positions move to
+    the right-hand side of their neighbours, so the matrix stays symmetric."""
+    i = wp.tid()
+    c = int(scal[SC_K]) % 3
+    yi = y_buf[c, i]
+    fixed = active[i] == 0 or inv_mass[i] == 0.0
+    rhs = wp.vec3(0.0)
+    diag = float(1.0)
+    if fixed:
+        rhs = yi
+    else:
+        inv_h = 1.0 / h
+        m_h2 = mass[i] * inv_h * inv_h
+        diag = m_h2
+        rhs = m_h2 * y_star[i]
+        xni = x_n[i]
+        for b in range(bond_start[i], bond_start[i + 1]):
+            j = bond_j[b]
+            yj = y_buf[c, j]
+            Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h)
+            diag += Kij
+            rhs -= t
+            if active[j] == 0 or inv_mass[j] == 0.0:
+                rhs += Kij * yj
+    for d in range(3):
+        b_out[3 * i + d] = rhs[d]
+        x_out[3 * i + d] = yi[d]
+        diag_inv[3 * i + d] = 1.0 / diag
+
+
+@wp.kernel
+def global_matvec(
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    vol: wp.array[float],
+    coef: wp.array[wp.vec4],
+    damp: wp.array[float],
+    mass: wp.array[float],
+    inv_mass: wp.array[float],
+    active: wp.array[wp.int32],
+    h: float,
+    x: wp.array[float],
+    y: wp.array[float],
+    z: wp.array[float],
+    alpha: float,
+    beta: float,
+):
+    """``z = alpha A x + beta y`` for the global-step matrix on flat ``3n`` vectors."""
+    i = wp.tid()
+    xi3 = wp.vec3(x[3 * i], x[3 * i + 1], x[3 * i + 2])
+    ax = wp.vec3(0.0)
+    if active[i] == 0 or inv_mass[i] == 0.0:
+        ax = xi3
+    else:
+        inv_h = 1.0 / h
+        diag = mass[i] * inv_h * inv_h
+        off = wp.vec3(0.0)
+        for b in range(bond_start[i], bond_start[i + 1]):
+            j = bond_j[b]
+            r = wp.length(bond_xi[b])
+            w = 2.0 * vol[i] * vol[j] / (r * r)
+            Kij = w * (coef_sum(coef[i]) * (1.0 + damp[i] * inv_h) + coef_sum(coef[j]) * (1.0 + damp[j] * inv_h))
+            diag += Kij
+            if active[j] != 0 and inv_mass[j] != 0.0:
+                off += Kij * wp.vec3(x[3 * j], x[3 * j + 1], x[3 * j + 2])
+        ax = diag * xi3 - off
+    for d in range(3):
+        z[3 * i + d] = alpha * ax[d] + beta * y[3 * i + d]
+
+
+@wp.kernel
+def unflatten_to_next(x: wp.array[float], scal: wp.array[float], active: wp.array[wp.int32],
+                      collide: wp.array[wp.int32], inv_mass: wp.array[float], radius: wp.array[float],
+                      world: wp.array[wp.int32], shapes: ShapeSet, eps: float, gamma: float,
+                      y_buf: wp.array2d[wp.vec3], stats: wp.array[float]):
+    """Write the CG solution into ``y_buf[(k+1) % 3]``, Chebyshev-accelerated like :func:`jacobi_step` (omega 1:
+    none), with the projection out of solids."""
+    i = wp.tid()
+    k = int(scal[SC_K])
+    yi = y_buf[k % 3, i]
+    yp = y_buf[(k + 2) % 3, i]
+    y_hat = wp.vec3(x[3 * i], x[3 * i + 1], x[3 * i + 2])
+    y_new = scal[SC_OMEGA] * (gamma * (y_hat - yi) + yi - yp) + yp
+    if active[i] != 0 and inv_mass[i] != 0.0 and collide[i] != 0:
+        y_new, touch = project_out(shapes, y_new, world[i], radius[i], eps)
+    wp.atomic_max(scal, SC_UPDATE, wp.length(y_new - yi))
+    y_buf[(k + 1) % 3, i] = y_new
+
+
+@wp.kernel
+def residual_and_energy(
+    y_buf: wp.array2d[wp.vec3],
+    scal: wp.array[float],
+    x_n: wp.array[wp.vec3],
+    y_star: wp.array[wp.vec3],
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    vol: wp.array[float],
+    coef: wp.array[wp.vec4],
+    damp: wp.array[float],
+    F: wp.array[wp.mat33],
+    G: wp.array[wp.mat33],
+    mass: wp.array[float],
+    inv_mass: wp.array[float],
+    active: wp.array[wp.int32],
+    h: float,
+    out: wp.array[float],
+):
+    """``out[0] += |r_i|^2`` of the nonlinear system (global step with the targets of the current iterate, which
+    the caller has refreshed with a local step), ``out[1] +=`` the elastic energy (eq. 112 + corrections) [J]."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    c = int(scal[SC_K]) % 3
+    yi = y_buf[c, i]
+    inv_h = 1.0 / h
+    m_h2 = mass[i] * inv_h * inv_h
+    res = m_h2 * (yi - y_star[i])
+    e = float(0.0)
+    ci = coef[i]
+    Fi = F[i]
+    Gi = G[i]
+    for b in range(bond_start[i], bond_start[i + 1]):
+        j = bond_j[b]
+        xi = bond_xi[b]
+        Y = y_buf[c, j] - yi
+        Kij, t = bond_rhs(i, j, xi, Y, x_n[j] - x_n[i], vol, coef, damp, F, G, inv_h)
+        res += -Kij * Y + t
+        # energy of i's view: V_i V_j / r^2 (mu ||Y - r DirF||^2 + lam/2 ||Y - r DirY||^2 + kv.. + kd..)
+        r = wp.length(xi)
+        dy = safe_dir(Y, xi / r)
+        ds = safe_dir(Fi * xi, dy)
+        ev = ci[0] * wp.length_sq(Y - r * ds) + 0.5 * ci[1] * wp.length_sq(Y - r * dy)
+        if ci[2] > 0.0 or ci[3] > 0.0:
+            gx = Gi * xi / (ci[2] + ci[3])
+            ev += (ci[2] + ci[3]) * wp.length_sq(Y - gx)
+        e += vol[i] * vol[j] * ev / (r * r)
+    if inv_mass[i] > 0.0:
+        wp.atomic_add(out, 0, wp.length_sq(res))
+    wp.atomic_add(out, 1, e)

@@ -1,0 +1,595 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Projective peridynamics (He 2017, thesis ch. 5.3): the :class:`SolverProjectivePeridynamics` class."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+from newton import Model, ModelBuilder
+from newton.solvers import SolverBase
+from newton.solvers.experimental.coupled import CouplingInterface
+
+from ...core.boundary import build_shape_set
+from ...core.effects import Effect, Pipeline
+from ...core.pcg import PCG
+from . import kernels
+from .calibration import KIND_ROD, KIND_SHELL, KIND_SOLID, calibrate, prototype_offsets
+
+__all__ = ["SolverProjectivePeridynamics"]
+
+NAMESPACE = "pd"
+KIND_NAMES = {KIND_SOLID: "solid", KIND_SHELL: "shell", KIND_ROD: "rod"}
+
+
+class _Predict(Effect):
+    """Inertial prediction (gravity of the particle's world, ``state.particle_f``); always on."""
+
+    name = "inertia"
+
+    def apply(self, ctx):
+        s = self.solver
+        self.launch(
+            kernels.predict,
+            dim=s._n,
+            inputs=[ctx.x, ctx.v, ctx.f, s.model.particle_inv_mass, s._world, s.model.gravity, s._active,
+                    s._attach_body, s._attach_offset, ctx.body_q, int(s._has_attach), ctx.h],
+            outputs=[s._x_n, s._y_star, s._y0],
+            device=s.device,
+        )
+
+
+class _Elasticity(Effect):
+    """Local/global projective iterations of eq. 116 (Jacobi + Chebyshev, Jacobi, or CG); always on."""
+
+    name = "elasticity"
+
+    def __init__(self, solver):
+        super().__init__(solver)
+        cfg = solver.config
+        n, dev = solver._n, solver.device
+        self.F = wp.zeros(n, dtype=wp.mat33, device=dev)
+        self.G = wp.zeros(n, dtype=wp.mat33, device=dev)
+        self.y_buf = wp.zeros((3, n), dtype=wp.vec3, device=dev)
+        self.scal = wp.zeros(4, dtype=float, device=dev)
+        self.flag = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.cg = None
+        if cfg.solver.startswith("cg"):
+            self.b = wp.zeros(3 * n, dtype=float, device=dev)
+            self.xf = wp.zeros(3 * n, dtype=float, device=dev)
+            self.diag_inv = wp.ones(3 * n, dtype=float, device=dev)
+            self.cg = PCG(3 * n, dev, self._matvec, self.diag_inv, 0.0, cfg.cg_max_iterations,
+                          launch=solver.pipeline.launcher(self.name), rtol=cfg.cg_tolerance, btol=1.0e-6)
+        self._h = 0.0
+
+    def _matvec(self, x, y, z, alpha, beta):
+        s = self.solver
+        self.launch(kernels.global_matvec, dim=s._n,
+                    inputs=[s._bond_start, s._bond_j, s._bond_xi, s._vol, s._coef, s._damp, s.model.particle_mass,
+                            s.model.particle_inv_mass, s._active, self._h, x, y, z, float(alpha), float(beta)],
+                    device=s.device)
+
+    def local(self):
+        s = self.solver
+        self.launch(kernels.local_step, dim=s._n,
+                    inputs=[self.y_buf, self.scal, s._bond_start, s._bond_j, s._bond_xi, s._vol, s._kinv, s._kind,
+                            s._coef, s._active, s.config.inversion_floor],
+                    outputs=[self.F, self.G, s._stats], device=s.device)
+
+    def _iterate(self, ctx):
+        s = self.solver
+        cfg = s.config
+        dev = s.device
+        self.local()
+        if self.cg is None:
+            self.launch(kernels.jacobi_step, dim=s._n,
+                        inputs=[self.y_buf, self.scal, s._x_n, s._y_star, s._bond_start, s._bond_j, s._bond_xi,
+                                s._vol, s._coef, s._damp, self.F, self.G, s.model.particle_mass,
+                                s.model.particle_inv_mass, s._active, s._collide, s._radius, s._world, s._shapes,
+                                s._eps, ctx.h, s._gamma, s._stats], device=dev)
+        else:
+            self.launch(kernels.global_rhs, dim=s._n,
+                        inputs=[self.y_buf, self.scal, s._x_n, s._y_star, s._bond_start, s._bond_j, s._bond_xi,
+                                s._vol, s._coef, s._damp, self.F, self.G, s.model.particle_mass,
+                                s.model.particle_inv_mass, s._active, ctx.h],
+                        outputs=[self.b, self.xf, self.diag_inv], device=dev)
+            self.cg.solve(self.b, self.xf)
+            self.launch(kernels.unflatten_to_next, dim=s._n,
+                        inputs=[self.xf, self.scal, s._active, s._collide, s.model.particle_inv_mass, s._radius,
+                                s._world, s._shapes, s._eps, s._gamma],
+                        outputs=[self.y_buf, s._stats], device=dev)
+        use_cheb = 1 if cfg.solver in ("jacobi_chebyshev", "cg_chebyshev") else 0
+        self.launch(kernels.next_iteration, dim=1,
+                    inputs=[self.scal, cfg.chebyshev_rho, cfg.chebyshev_start, use_cheb, cfg.iterations,
+                            cfg.tolerance * s.spacing_min, s._stats, self.flag], device=dev)
+
+    def apply(self, ctx):
+        s = self.solver
+        self._h = ctx.h
+        self.launch(kernels.start_iterations, dim=s._n, inputs=[s._y0, self.scal, self.y_buf], device=s.device)
+        self.flag.fill_(1)
+        wp.capture_while(self.flag, self._iterate, ctx=ctx)
+
+
+class _SelfContact(Effect):
+    """Contact between different bodies (position-based, with friction); on when a world holds more than one
+    body and ``Config.self_collision`` is set."""
+
+    name = "self_contact"
+
+    def __init__(self, solver):
+        super().__init__(solver)
+        n, dev = solver._n, solver.device
+        self.grid = wp.HashGrid(128, 128, 128, device=dev)
+        self.grid.reserve(n, with_groups=True)
+        self.tmp = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.y = wp.zeros(n, dtype=wp.vec3, device=dev)
+
+    def apply(self, ctx):
+        s = self.solver
+        e = s.pipeline.get("elasticity")
+        dev = s.device
+        self.launch(_copy_current, dim=s._n, inputs=[e.y_buf, e.scal, self.y], device=dev)
+        self.grid.build(self.y, 2.0 * s._r_max, groups=s._world)
+        for _ in range(s.config.contact_iterations):
+            self.launch(kernels.self_contact, dim=s._n,
+                        inputs=[self.grid.id, self.y, s._x_n, s._body, s._active, s._collide,
+                                s.model.particle_inv_mass, s._radius, s._fric, s._world, s._r_max, s._stats],
+                        outputs=[self.tmp], device=dev)
+            self.launch(_copy_back, dim=s._n, inputs=[self.tmp, self.y], device=dev)
+        self.launch(_write_current, dim=s._n, inputs=[self.y, e.scal, e.y_buf], device=dev)
+
+
+class _Finalize(Effect):
+    """Swept collision against solids, friction and the velocity update; always on."""
+
+    name = "finalize"
+
+    def apply(self, ctx):
+        s = self.solver
+        e = s.pipeline.get("elasticity")
+        self.launch(kernels.finalize, dim=s._n,
+                    inputs=[e.y_buf, e.scal, s._x_n, s._y_star, s._active, s._collide, s.model.particle_inv_mass,
+                            s._radius, s._fric, s._world, s._shapes, s._eps, ctx.h, s.config.drag],
+                    outputs=[ctx.x, ctx.v, s._stats], device=s.device)
+
+
+@wp.kernel
+def _copy_current(y_buf: wp.array2d[wp.vec3], scal: wp.array[float], y: wp.array[wp.vec3]):
+    i = wp.tid()
+    y[i] = y_buf[int(scal[0]) % 3, i]
+
+
+@wp.kernel
+def _write_current(y: wp.array[wp.vec3], scal: wp.array[float], y_buf: wp.array2d[wp.vec3]):
+    i = wp.tid()
+    y_buf[int(scal[0]) % 3, i] = y[i]
+
+
+@wp.kernel
+def _copy_back(src: wp.array[wp.vec3], dst: wp.array[wp.vec3]):
+    i = wp.tid()
+    dst[i] = src[i]
+
+
+@dataclass
+class _Ctx:
+    x: wp.array
+    v: wp.array
+    f: wp.array
+    body_q: wp.array
+    h: float
+
+
+class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
+    """Elastic solids, shells (cloth) and rods with the projective peridynamics of He 2017, ch. 5.3.
+
+    The elastic energy is stored on particle pairs of a horizon (eq. 112): a deviatoric part that compares each
+    bond with the direction ``F xi`` of its neighbourhood's deformation (eq. 114) and an isotropic part that
+    compares it with its own direction (eq. 115), so no rotation is ever extracted. Implicit Euler (eq. 116) is
+    solved projective-dynamics style: the *local step* computes the target directions, the *global step* is a
+    constant symmetric positive definite linear system, solved by Jacobi sweeps with Chebyshev acceleration
+    (default; Wang 2015), plain Jacobi, or conjugate gradients to a tolerance (the exact reference).
+
+    Particles belong to *bodies* (``pd:body``) made by the authoring helpers
+    (:func:`newton_nonlocal.add_elastic_box`, :func:`~newton_nonlocal.add_cloth_grid`,
+    :func:`~newton_nonlocal.add_rod` ...); bonds join particles of one body and world within
+    ``horizon_ratio`` spacings of each other in the *rest* configuration, which is the model's particle
+    positions when the solver is created. Particles with zero mass are kinematic (move with their velocity);
+    particles with ``pd:attach_body >= 0`` follow that Newton body.
+
+    Per :meth:`step` (``Config.substeps`` times): ``inertia`` -> ``elasticity`` -> [``self_contact``] ->
+    ``finalize``; see :attr:`active_effects`. The step launches a fixed kernel sequence (graph-capturable);
+    with ``tolerance > 0`` the iteration count is decided on the device.
+
+    Args:
+        model: the Newton model (after :meth:`register_custom_attributes` and authoring).
+        config: solver options, see :class:`SolverProjectivePeridynamics.Config`.
+
+    Raises:
+        ValueError: no peridynamic particles, a particle without bonds, NaN positions, an unknown material row,
+            an unsupported colliding shape, invalid config values - each message names the culprit.
+    """
+
+    @dataclass
+    class Config:
+        """Options of :class:`SolverProjectivePeridynamics` (accuracy knobs are marked)."""
+
+        iterations: int = 20
+        """Accuracy knob: local/global iterations per substep (the cap, when ``tolerance > 0``)."""
+        solver: str = "jacobi_chebyshev"
+        """Global step: ``"jacobi_chebyshev"`` (default: one Jacobi sweep per local step, Chebyshev-accelerated,
+        Wang 2015), ``"jacobi"``, ``"cg"`` (the global system solved to ``cg_tolerance`` after every local step:
+        the exact reference of the convergence study) or ``"cg_chebyshev"`` (the same with the Chebyshev weights
+        on the local/global iterates; for stiff, slender, quasi-static bodies)."""
+        tolerance: float = 0.0
+        """Accuracy knob: stop the iterations when no particle moved more than ``tolerance`` spacings in the
+        last sweep (0: always run ``iterations``)."""
+        substeps: int = 1
+        """Accuracy knob: substeps per :meth:`step` (the thesis runs dt = 1/30 s in one)."""
+        horizon_ratio: float = 2.1
+        """Accuracy knob (set-up): bond horizon in spacings (2.1: 32 bonds per interior solid particle)."""
+        chebyshev_rho: float = 0.95
+        """Estimated spectral radius of the Jacobi iteration for the Chebyshev weights (Wang 2015)."""
+        chebyshev_start: int = 3
+        """Plain Jacobi sweeps before the Chebyshev acceleration starts."""
+        relaxation: float = 0.9
+        """Under-relaxation gamma of every sweep (1: none)."""
+        cg_tolerance: float = 1.0e-6
+        """``solver="cg"`` only: relative residual of each global solve."""
+        cg_max_iterations: int = 500
+        """``solver="cg"`` only: CG iteration cap per global solve."""
+        inversion_floor: float = 0.1
+        """Inversion recovery: singular values of ``F`` are clamped to at least this (thesis fig. 38)."""
+        surface_correction: bool = True
+        """Scale the bond stiffness of particles with fewer bonds than the prototype by the ratio of bond volumes
+        (the peridynamic 'skin' correction), so thin bodies keep their modulus."""
+        self_collision: bool = True
+        """Contact between different bodies of one world (only runs if a world holds two or more bodies)."""
+        contact_iterations: int = 2
+        """Jacobi passes of the body-body contact per substep."""
+        drag: float = 0.0
+        """Mass-proportional velocity damping [1/s] (0: off). It damps rigid motion too; meant for quasi-static
+        relaxation (e.g. ``2 omega_1`` critically damps the first mode), not for physical damping (use the
+        material's ``damping``)."""
+        regularization: float = 1.0e-4
+        """Tikhonov regulariser of the shape matrix K (relative to its trace); needed by shells and rods."""
+
+        def validate(self):
+            def bad(name, msg):
+                raise ValueError(f"SolverProjectivePeridynamics.Config.{name} = {getattr(self, name)!r}: {msg}")
+
+            if not (isinstance(self.iterations, int) and self.iterations >= 1):
+                bad("iterations", "must be an integer >= 1")
+            if self.solver not in ("jacobi_chebyshev", "jacobi", "cg", "cg_chebyshev"):
+                bad("solver", "must be 'jacobi_chebyshev', 'jacobi', 'cg' or 'cg_chebyshev'")
+            if not (self.tolerance >= 0.0 and math.isfinite(self.tolerance)):
+                bad("tolerance", "must be >= 0 spacings")
+            if not (isinstance(self.substeps, int) and self.substeps >= 1):
+                bad("substeps", "must be an integer >= 1")
+            if not (1.0 < self.horizon_ratio <= 4.0):
+                bad("horizon_ratio", "must be in (1, 4] spacings")
+            if not (0.0 < self.chebyshev_rho < 1.0):
+                bad("chebyshev_rho", "must be in (0, 1)")
+            if self.chebyshev_start < 1:
+                bad("chebyshev_start", "must be >= 1")
+            if not (0.0 < self.relaxation <= 1.0):
+                bad("relaxation", "must be in (0, 1]")
+            if not (0.0 < self.cg_tolerance < 1.0):
+                bad("cg_tolerance", "must be in (0, 1)")
+            if self.cg_max_iterations < 1:
+                bad("cg_max_iterations", "must be >= 1")
+            if not (0.0 < self.inversion_floor <= 1.0):
+                bad("inversion_floor", "must be in (0, 1]")
+            if self.contact_iterations < 1:
+                bad("contact_iterations", "must be >= 1")
+            if not (self.drag >= 0.0 and math.isfinite(self.drag)):
+                bad("drag", "must be >= 0 [1/s]")
+            if not (0.0 < self.regularization < 0.1):
+                bad("regularization", "must be in (0, 0.1)")
+
+    # ------------------------------------------------------------------ attributes
+    @classmethod
+    def register_custom_attributes(cls, builder: ModelBuilder) -> None:
+        """Declare the ``pd`` namespace on ``builder`` (idempotent). Call before adding bodies.
+
+        - frequency ``pd:material``: ``material_youngs_modulus`` [Pa], ``material_poisson_ratio`` [-],
+          ``material_density`` [kg/m^3], ``material_damping`` [s], ``material_deviatoric_fraction`` [-],
+          ``material_friction`` [-];
+        - frequency ``pd:body``: ``body_kind`` (3 solid, 2 shell, 1 rod), ``body_spacing`` [m];
+        - per particle: ``pd:material`` and ``pd:body`` (int32 rows, -1 = not a peridynamic particle, offset by
+          ``replicate``), ``pd:volume`` [m^3], ``pd:collide`` (0 for a rod's virtual particles),
+          ``pd:attach_body`` (Newton body the particle follows, -1 none) and ``pd:attach_offset`` [m] (its
+          position in that body's frame).
+        """
+        if f"{NAMESPACE}:material" in builder.custom_attributes:
+            return
+        CA = ModelBuilder.CustomAttribute
+        F = Model.AttributeFrequency
+        builder.add_custom_frequency(ModelBuilder.CustomFrequency(name="material", namespace=NAMESPACE))
+        builder.add_custom_frequency(ModelBuilder.CustomFrequency(name="body", namespace=NAMESPACE))
+        for name in ("youngs_modulus", "poisson_ratio", "density", "damping", "deviatoric_fraction", "friction"):
+            builder.add_custom_attribute(CA(name=f"material_{name}", frequency=f"{NAMESPACE}:material",
+                                            dtype=wp.float32, namespace=NAMESPACE))
+        builder.add_custom_attribute(CA(name="body_kind", frequency=f"{NAMESPACE}:body", dtype=wp.int32,
+                                        namespace=NAMESPACE))
+        builder.add_custom_attribute(CA(name="body_spacing", frequency=f"{NAMESPACE}:body", dtype=wp.float32,
+                                        namespace=NAMESPACE))
+        builder.add_custom_attribute(CA(name="material", frequency=F.PARTICLE, dtype=wp.int32, namespace=NAMESPACE,
+                                        default=-1, references=f"{NAMESPACE}:material"))
+        builder.add_custom_attribute(CA(name="body", frequency=F.PARTICLE, dtype=wp.int32, namespace=NAMESPACE,
+                                        default=-1, references=f"{NAMESPACE}:body"))
+        builder.add_custom_attribute(CA(name="volume", frequency=F.PARTICLE, dtype=wp.float32, namespace=NAMESPACE,
+                                        default=0.0))
+        builder.add_custom_attribute(CA(name="collide", frequency=F.PARTICLE, dtype=wp.int32, namespace=NAMESPACE,
+                                        default=1))
+        builder.add_custom_attribute(CA(name="attach_body", frequency=F.PARTICLE, dtype=wp.int32, namespace=NAMESPACE,
+                                        default=-1, references=F.BODY))
+        builder.add_custom_attribute(CA(name="attach_offset", frequency=F.PARTICLE, dtype=wp.vec3,
+                                        namespace=NAMESPACE, default=wp.vec3(0.0)))
+
+    # ------------------------------------------------------------------ set-up
+    def __init__(self, model: Model, config: SolverProjectivePeridynamics.Config | None = None):
+        super().__init__(model)
+        self.config = cfg = config if config is not None else SolverProjectivePeridynamics.Config()
+        cfg.validate()
+        ns = getattr(model, NAMESPACE, None)
+        if ns is None or not hasattr(ns, "material"):
+            raise ValueError(
+                "SolverProjectivePeridynamics: the model has no 'pd' attributes; call "
+                "SolverProjectivePeridynamics.register_custom_attributes(builder) and add bodies with "
+                "newton_nonlocal.add_elastic_box(...) (or another authoring helper)"
+            )
+        dev = self.device
+        self._n = n = model.particle_count
+        material = ns.material.numpy() if n else np.zeros(0, np.int32)
+        body = ns.body.numpy() if n else np.zeros(0, np.int32)
+        flags = model.particle_flags.numpy() if n else np.zeros(0, np.int32)
+        pd = (material >= 0) & (body >= 0) & ((flags & 1) != 0)
+        self.particle_count = int(np.count_nonzero(pd))
+        if self.particle_count == 0:
+            raise ValueError(
+                "SolverProjectivePeridynamics: the model has no peridynamic particles; add a body with "
+                "newton_nonlocal.add_elastic_box(...), add_elastic_mesh, add_cloth_grid or add_rod"
+            )
+        q = model.particle_q.numpy()
+        bad = np.where(pd & ~np.all(np.isfinite(q), axis=1))[0]
+        if len(bad):
+            raise ValueError(
+                f"SolverProjectivePeridynamics: particle {int(bad[0])} has a non-finite position {q[bad[0]]}")
+        qd = model.particle_qd.numpy()
+        bad = np.where(pd & ~np.all(np.isfinite(qd), axis=1))[0]
+        if len(bad):
+            raise ValueError(
+                f"SolverProjectivePeridynamics: particle {int(bad[0])} has a non-finite velocity {qd[bad[0]]}")
+        E = ns.material_youngs_modulus.numpy()
+        nmat = len(E)
+        if np.any(material[pd] >= nmat):
+            raise ValueError("SolverProjectivePeridynamics: a particle references an unknown pd material row")
+        nu = ns.material_poisson_ratio.numpy()
+        rho = ns.material_density.numpy()
+        damping = ns.material_damping.numpy()
+        beta = ns.material_deviatoric_fraction.numpy()
+        friction = ns.material_friction.numpy()
+        kinds = ns.body_kind.numpy()
+        spacings = ns.body_spacing.numpy()
+        if np.any(body[pd] >= len(kinds)):
+            raise ValueError("SolverProjectivePeridynamics: a particle references an unknown pd body row")
+        vol = ns.volume.numpy().astype(np.float64)
+        badv = np.where(pd & ~(vol > 0.0))[0]
+        if len(badv):
+            raise ValueError(
+                f"SolverProjectivePeridynamics: particle {int(badv[0])} has no volume (pd:volume = {vol[badv[0]]}); "
+                "author bodies with the newton_nonlocal helpers")
+        self.body_count = int(len(np.unique(body[pd])))
+
+        # per-particle coefficients from the calibration of each (body kind, material)
+        pkind = np.zeros(n, np.int32)
+        pspacing = np.zeros(n, np.float64)
+        pkind[pd] = kinds[body[pd]]
+        pspacing[pd] = spacings[body[pd]]
+        self.spacing_min = float(np.min(pspacing[pd]))
+        ratio = cfg.horizon_ratio
+        coef = np.zeros((n, 4), np.float64)
+        proto_w0 = np.zeros(n, np.float64)
+        self.calibration = {}
+        for bid in np.unique(body[pd]):
+            sel = pd & (body == bid)
+            mats = np.unique(material[sel])
+            k = int(kinds[bid])
+            dx = float(spacings[bid])
+            v_ref = float(np.median(vol[sel]))
+            offs = prototype_offsets(k, ratio)
+            w0_proto = float(np.mean([len(o) for o in offs])) * v_ref
+            for m in mats:
+                c, kv, kd, nu_model = calibrate(k, float(E[m]), float(nu[m]), v_ref, ratio)
+                if k == KIND_SHELL and abs(nu_model - float(nu[m])) > 0.01:
+                    key = ("shell_nu", int(m))
+                    if key not in self.calibration:
+                        warnings.warn(
+                            f"SolverProjectivePeridynamics: material row {int(m)} asks for poisson_ratio {nu[m]:.3g}; "
+                            f"a one-layer shell can only represent its lattice's {nu_model:.3g} in-plane (thesis "
+                            "bond energy); the Young's modulus is matched, the Poisson ratio is not",
+                            stacklevel=2)
+                self.calibration[(int(bid), int(m))] = {"kind": KIND_NAMES[k], "c": c, "kv": kv, "kd": kd,
+                                                        "poisson_ratio_model": nu_model, "spacing": dx}
+                sm = sel & (material == m)
+                b_ = float(beta[m])
+                coef[sm, 0] = b_ * c
+                coef[sm, 1] = 2.0 * (1.0 - b_) * c
+                coef[sm, 2] = kv
+                coef[sm, 3] = kd
+            proto_w0[sel] = w0_proto
+        self._active = wp.array(pd.astype(np.int32), dtype=wp.int32, device=dev)
+        self._world = model.particle_world
+        self._body = ns.body
+        self._kind = wp.array(pkind, dtype=wp.int32, device=dev)
+        self._vol = wp.array(vol.astype(np.float32), dtype=float, device=dev)
+        self._collide = ns.collide
+        self._attach_body = ns.attach_body
+        self._attach_offset = ns.attach_offset
+        self._has_attach = bool(np.any(ns.attach_body.numpy()[pd] >= 0)) if model.body_count else False
+        if np.any(ns.attach_body.numpy()[pd] >= max(model.body_count, 0)):
+            raise ValueError("SolverProjectivePeridynamics: a particle is attached to a body index the model lacks")
+        radius = model.particle_radius.numpy()
+        self._radius = model.particle_radius
+        self._r_max = float(np.max(radius[pd]))
+        self._eps = 0.01 * self.spacing_min
+        mat_p = np.where(pd, material, 0)
+        self._damp = wp.array(np.where(pd, damping[mat_p], 0.0).astype(np.float32), dtype=float, device=dev)
+        self._fric = wp.array(np.where(pd, friction[mat_p], 0.0).astype(np.float32), dtype=float, device=dev)
+        self._gamma = float(cfg.relaxation)
+
+        # bonds (device): hash grid on the rest positions grouped by world, same body only
+        self.rest_q = wp.clone(model.particle_q)
+        horizon = wp.array((ratio * pspacing).astype(np.float32), dtype=float, device=dev)
+        max_h = float(ratio * np.max(pspacing[pd]))
+        grid = wp.HashGrid(128, 128, 128, device=dev)
+        grid.reserve(n, with_groups=True)
+        grid.build(self.rest_q, max_h, groups=self._world)
+        count = wp.zeros(n, dtype=wp.int32, device=dev)
+        wp.launch(kernels.count_bonds, dim=n, inputs=[grid.id, self.rest_q, self._world, self._body, horizon,
+                                                      self._active, max_h], outputs=[count], device=dev)
+        cnt = count.numpy()
+        lonely = np.where(pd & (cnt == 0))[0]
+        if len(lonely):
+            raise ValueError(
+                f"SolverProjectivePeridynamics: {len(lonely)} particles have no bond (e.g. particle {int(lonely[0])} "
+                f"of body row {int(body[lonely[0]])} at {q[lonely[0]]}); every particle needs a neighbour of its own "
+                f"body within horizon_ratio ({ratio}) x spacing")
+        start = np.zeros(n + 1, np.int32)
+        start[1:] = np.cumsum(cnt)
+        self.bond_count = int(start[-1])
+        self._bond_start = wp.array(start, dtype=wp.int32, device=dev)
+        self._bond_j = wp.zeros(max(self.bond_count, 1), dtype=wp.int32, device=dev)
+        wp.launch(kernels.fill_bonds, dim=n, inputs=[grid.id, self.rest_q, self._world, self._body, horizon,
+                                                     self._active, max_h, self._bond_start],
+                  outputs=[self._bond_j], device=dev)
+        self._bond_xi = wp.zeros(max(self.bond_count, 1), dtype=wp.vec3, device=dev)
+        self._kinv = wp.zeros(n, dtype=wp.mat33, device=dev)
+        w0 = wp.zeros(n, dtype=float, device=dev)
+        wp.launch(kernels.shape_matrices, dim=n,
+                  inputs=[self.rest_q, self._bond_start, self._bond_j, self._vol, cfg.regularization],
+                  outputs=[self._bond_xi, self._kinv, w0], device=dev)
+        if cfg.surface_correction:
+            w0n = w0.numpy().astype(np.float64)
+            corr = np.ones(n)
+            corr[pd] = np.clip(proto_w0[pd] / np.maximum(w0n[pd], 1e-30), 1.0, 4.0)
+            coef *= corr[:, None]
+        self._coef = wp.array(coef.astype(np.float32), dtype=wp.vec4, device=dev)
+        self._shapes, self._shape_ids = build_shape_set(model, solver_name="SolverProjectivePeridynamics")
+
+        # step buffers
+        self._x_n = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._y_star = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._y0 = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._stats = wp.zeros(8, dtype=float, device=dev)
+        self._out = wp.zeros(2, dtype=float, device=dev)
+        self._last_h = None
+
+        self.pipeline = Pipeline()
+        self.pipeline.add(_Predict(self))
+        self.pipeline.add(_Elasticity(self))
+        bodies_per_world = self._bodies_per_world(body, pd)
+        if cfg.self_collision and bodies_per_world > 1:
+            self.pipeline.add(_SelfContact(self))
+        self.pipeline.add(_Finalize(self))
+
+    def _bodies_per_world(self, body, pd) -> int:
+        w = self.model.particle_world.numpy()
+        best = 0
+        for wi in np.unique(w[pd]):
+            best = max(best, len(np.unique(body[pd & (w == wi)])))
+        return best
+
+    def _bind_bodies(self, body_q, body_qd):
+        if self.model.body_count:
+            self._shapes.body_q = body_q
+            self._shapes.body_qd = body_qd if body_qd is not None else wp.zeros(
+                self.model.body_count, dtype=wp.spatial_vector, device=self.device)
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def active_effects(self) -> tuple[str, ...]:
+        """Names of the effects this solver runs per substep, in order."""
+        return self.pipeline.active
+
+    def step(self, state_in, state_out, control, contacts, dt: float, *, observables=None):
+        """Advance ``state_in`` by ``dt`` [s] into ``state_out`` (may be the same object).
+
+        ``contacts`` is not used (solids are seen through their signed distances). ``state_in.particle_f`` [N]
+        is applied. Bodies are not integrated: their pose and twist are read from ``state_in`` and copied.
+        """
+        self.validate_observables(observables, contacts)
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"SolverProjectivePeridynamics.step: dt must be a positive finite time [s], got {dt!r}")
+        if state_out is not state_in:
+            wp.copy(state_out.particle_q, state_in.particle_q)
+            wp.copy(state_out.particle_qd, state_in.particle_qd)
+            if self.model.body_count:
+                wp.copy(state_out.body_q, state_in.body_q)
+                wp.copy(state_out.body_qd, state_in.body_qd)
+        self._bind_bodies(state_in.body_q, state_in.body_qd)
+        self._stats.zero_()
+        h = float(dt) / self.config.substeps
+        self._last_h = h
+        body_q = state_in.body_q if self.model.body_count else self._shapes.body_q
+        ctx = _Ctx(state_out.particle_q, state_out.particle_qd, state_in.particle_f, body_q, h)
+        for _ in range(self.config.substeps):
+            self.pipeline.run(ctx)
+
+    # ------------------------------------------------------------------ diagnostics
+    def stats(self) -> dict:
+        """Diagnostics of the last :meth:`step` (reads the device).
+
+        Keys: ``iterations`` (total over substeps), ``last_update`` (largest particle move of the last sweep,
+        in spacings), ``inverted`` (particle-iterations that met a reflected neighbourhood and were recovered),
+        ``nan`` (non-finite positions met), ``contacts`` (body-body contact pairs).
+        """
+        st = self._stats.numpy()
+        return {
+            "iterations": int(st[kernels.ST_ITER]),
+            "last_update": float(st[kernels.ST_UPDATE]) / self.spacing_min,
+            "inverted": int(st[kernels.ST_INVERTED]),
+            "nan": int(st[kernels.ST_NAN]),
+            "contacts": int(st[kernels.ST_CONTACTS]),
+        }
+
+    def _evaluate(self, y: wp.array | None, h: float):
+        """Local step at ``y`` (or at the last step's final iterate) and the residual/energy sums."""
+        e = self.pipeline.get("elasticity")
+        dev = self.device
+        if y is not None:
+            e.scal.zero_()
+            wp.copy(e.y_buf[0], y)
+        e.local()
+        self._out.zero_()
+        wp.launch(kernels.residual_and_energy, dim=self._n,
+                  inputs=[e.y_buf, e.scal, self._x_n, self._y_star, self._bond_start, self._bond_j, self._bond_xi,
+                          self._vol, self._coef, self._damp, e.F, e.G, self.model.particle_mass,
+                          self.model.particle_inv_mass, self._active, h],
+                  outputs=[self._out], device=dev)
+        return self._out.numpy()
+
+    def last_step_residual(self) -> float:
+        """Norm [N] of the nonlinear residual of eq. 116 at the final iterate of the last substep (the system
+        with the local-step targets of that iterate). Zero means the implicit step was solved exactly."""
+        if self._last_h is None:
+            raise RuntimeError("SolverProjectivePeridynamics.last_step_residual: no step taken yet")
+        return float(math.sqrt(max(self._evaluate(None, self._last_h)[0], 0.0)))
+
+    def elastic_energy(self, state) -> float:
+        """Elastic energy [J] of ``state.particle_q`` (eq. 112 with the correction terms)."""
+        out = self._evaluate(state.particle_q, self._last_h or 1.0)
+        return float(out[1])
+
+    def memory_bytes(self) -> dict:
+        """Device bytes held by this solver and its effects, and per peridynamic particle."""
+        own = sum(a.capacity for a in vars(self).values() if isinstance(a, wp.array))
+        per_effect = {e.name: e.nbytes for e in self.pipeline.effects}
+        total = own + sum(per_effect.values())
+        return {"solver": own, "effects": per_effect, "total": total,
+                "per_particle": total / max(self.particle_count, 1), "bonds": self.bond_count}

@@ -1,0 +1,188 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Hard cases of SolverProjectivePeridynamics (issue 4): extreme squash and scrambling with recovery, large steps
+with stiff materials, 1000x stiffness contrast in contact, long rest, cloth draping over a sphere, rod twist.
+Every case asserts a physical bound that a broken solver would trip."""
+
+import numpy as np
+import pytest
+import warp as wp
+
+import newton
+import newton_nonlocal as nn
+
+DX = 0.02
+
+
+def _run(model, solver, steps, dt, state=None, record=None):
+    s0, s1 = (state if state is not None else model.state()), model.state()
+    for k in range(steps):
+        solver.step(s0, s1, None, None, dt)
+        s0, s1 = s1, s0
+        if record is not None:
+            record(k, s0)
+    return s0
+
+
+def _kabsch_error(x, X):
+    """Largest distance between X and x after the best rigid alignment of x onto X [m], and det of the best
+    affine fit (volume ratio)."""
+    xc, Xc = x - x.mean(0), X - X.mean(0)
+    H = xc.T @ Xc
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T))
+    R = Vt.T @ np.diag([1, 1, d]) @ U.T
+    err = np.linalg.norm(xc @ R.T - Xc, axis=1).max()
+    A = np.linalg.lstsq(Xc, xc, rcond=None)[0]
+    return err, abs(np.linalg.det(A))
+
+
+@pytest.mark.parametrize("mode", ["crushed_flat", "inverted", "scrambled"])
+def test_body_recovers_from_extreme_deformation(mode):
+    """A cube crushed to 2 % of its height, turned inside out (mirrored) or with scrambled particles recovers its
+    volume within 1 % and its shape within 1 % of its diagonal (thesis fig. 38)."""
+    mat = nn.ElasticMaterial(youngs_modulus=2.0e4, poisson_ratio=0.3, density=1000.0, damping=0.02)
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    nn.add_elastic_box(b, lower=(0, 0, 0), upper=(6 * DX, 6 * DX, 6 * DX), spacing=DX, material=mat)
+    m = b.finalize("cpu")
+    X = m.particle_q.numpy().astype(np.float64)
+    c = X.mean(0)
+    if mode == "crushed_flat":
+        x = X.copy()
+        x[:, 2] = c[2] + 0.02 * (X[:, 2] - c[2])
+    elif mode == "inverted":
+        x = X.copy()
+        x[:, 2] = c[2] - (X[:, 2] - c[2])
+    else:
+        x = c + np.random.default_rng(1).uniform(-1.5 * DX, 1.5 * DX, X.shape)
+    st = m.state()
+    st.particle_q.assign(x.astype(np.float32))
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=20))
+    st = _run(m, s, 240, 1 / 60, state=st)
+    err, vol = _kabsch_error(st.particle_q.numpy().astype(np.float64), X)
+    diag = np.linalg.norm(X.max(0) - X.min(0))
+    assert s.stats()["nan"] == 0
+    assert abs(vol - 1.0) < 0.01, vol
+    assert err < 0.01 * diag, (err, diag)
+
+
+def _energy(model, solver, st):
+    v = st.particle_qd.numpy()
+    mass = model.particle_mass.numpy()
+    z = st.particle_q.numpy()[:, 2]
+    return 0.5 * np.sum(mass * np.sum(v * v, 1)) + np.sum(mass * 9.81 * z) + solver.elastic_energy(st)
+
+
+def test_stiff_fast_impact_at_dt_1_30_keeps_energy_bounded():
+    """A stiff block (E = 100 MPa) hits the ground at 5 m/s with dt = 1/30 s: no NaN, no tunnelling, and the
+    total energy never exceeds its initial value (damping on)."""
+    mat = nn.ElasticMaterial(youngs_modulus=1.0e8, poisson_ratio=0.3, density=1000.0, damping=1.0e-3)
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    nn.add_elastic_box(b, lower=(0, 0, 0.05), upper=(4 * DX, 4 * DX, 0.05 + 4 * DX), spacing=DX, material=mat,
+                       velocity=(0.0, 0.0, -5.0))
+    b.add_ground_plane()
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    st = m.state()
+    e0 = _energy(m, s, st)
+    es = []
+    zmin = []
+    st = _run(m, s, 45, 1 / 30, state=st,
+              record=lambda k, st: (es.append(_energy(m, s, st)), zmin.append(st.particle_q.numpy()[:, 2].min())))
+    assert s.stats()["nan"] == 0
+    assert max(es) <= e0 * 1.001 + 1e-9, (e0, max(es))
+    assert min(zmin) > 0.25 * DX  # never through the ground
+    assert np.abs(st.particle_qd.numpy()).max() < 1.0  # came to rest
+
+
+def test_stiffness_contrast_1000x_in_contact_and_long_rest():
+    """A stiff block (1e8 Pa) rests on a soft one (1e5 Pa) on the ground for 4 s: no NaN, the bodies do not
+    interpenetrate, the stack comes to rest and does not creep."""
+    soft = nn.ElasticMaterial(youngs_modulus=1.0e5, poisson_ratio=0.3, density=1000.0, damping=5e-3, name="soft")
+    stiff = nn.ElasticMaterial(youngs_modulus=1.0e8, poisson_ratio=0.3, density=1000.0, damping=1e-4, name="stiff")
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    ra = nn.add_elastic_box(b, lower=(0, 0, 0), upper=(4 * DX, 4 * DX, 4 * DX), spacing=DX, material=soft)
+    rb = nn.add_elastic_box(b, lower=(0, 0, 4 * DX + 0.002), upper=(4 * DX, 4 * DX, 8 * DX + 0.002), spacing=DX,
+                            material=stiff)
+    b.add_ground_plane()
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    assert "self_contact" in s.active_effects
+    a, bb = np.array(list(ra)), np.array(list(rb))
+    gaps = []
+
+    def rec(k, st):
+        x = st.particle_q.numpy()
+        d = np.linalg.norm(x[a][:, None, :] - x[bb][None, :, :], axis=2).min()
+        gaps.append(d)
+
+    st = _run(m, s, 180, 1 / 60, record=rec)
+    com1 = st.particle_q.numpy().mean(0)
+    st = _run(m, s, 60, 1 / 60, state=st)
+    com2 = st.particle_q.numpy().mean(0)
+    assert s.stats()["nan"] == 0
+    assert min(gaps) > 0.5 * DX, min(gaps)  # radius sum is DX
+    assert np.abs(st.particle_qd.numpy()).max() < 5e-3
+    assert np.linalg.norm(com2 - com1) < 1e-3 * DX / 0.01  # less than 0.1 mm/s of creep over the last second
+
+
+def test_cloth_drapes_over_a_sphere_without_tunnelling_or_overstretch():
+    """A cloth dropped on a sphere drapes over it: no particle inside the sphere, and no nearest-neighbour bond
+    stretched by more than 5 % (its weight strains it by ~1e-4 at E = 2 MPa)."""
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    r = nn.add_cloth_grid(b, center=(0, 0, 0.16), size=(0.4, 0.4), spacing=0.02, thickness=1e-3, material=nn.CLOTH)
+    R = 0.1
+    b.add_shape_sphere(-1, xform=wp.transform((0.0, 0.0, 0.0), wp.quat_identity()), radius=R)
+    b.add_ground_plane(height=-0.12)
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=10, substeps=2))
+    X = m.particle_q.numpy()
+    st = _run(m, s, 60, 1 / 60)
+    x = st.particle_q.numpy()
+    assert s.stats()["nan"] == 0
+    assert np.linalg.norm(x, axis=1).min() > R  # outside the sphere (radius 0.01 clearance)
+    assert x[:, 2].max() > 0.09 and x[:, 2].min() < 0.05  # draped: centre on top, edges hang down
+    # nearest-neighbour stretch
+    d0 = np.linalg.norm(X[:, None] - X[None], axis=2)
+    nb = (d0 > 0) & (d0 < 1.01 * 0.02)
+    d = np.linalg.norm(x[:, None] - x[None], axis=2)
+    strain = (d[nb] / d0[nb]) - 1.0
+    assert strain.max() < 0.05, strain.max()
+
+
+def test_rod_resists_twist():
+    """A rod clamped at one end with its free half spun about its axis swings back: the twist angle of the tip
+    reaches a maximum and returns (elastic torsion through the virtual rows of thesis fig. 43). A rod whose
+    virtual rows were missing would keep spinning."""
+    L, dx, r = 0.3, 0.01, 0.005
+    mat = nn.ElasticMaterial(youngs_modulus=1e6, poisson_ratio=0.3, density=1000.0, damping=2e-3)
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    rod = nn.add_rod(b, [(0, 0, 0.5), (L, 0, 0.5)], spacing=dx, radius=r, material=mat)
+    q0 = np.array(b.particle_q)
+    idx = np.array(list(rod))
+    nn.pin_particles(b, [i for i in idx if q0[i, 0] < 1.5 * dx])
+    axis_c = np.array([0.0, 0.0, 0.5])
+    w = 20.0  # rad/s about +x at the tip, linear along the rod
+    vel = []
+    for i in range(b.particle_count):
+        p = q0[i] - axis_c
+        om = np.array([w * q0[i, 0] / L, 0.0, 0.0])
+        vel.append(tuple(np.cross(om, p)) if q0[i, 0] >= 1.5 * dx else (0.0, 0.0, 0.0))
+    b.particle_qd = vel
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=20, substeps=4))
+    m_c = len(idx) // 3
+    tip_c, tip_v = idx[m_c - 1], idx[2 * m_c - 1]  # centre and first virtual particle of the last section
+    angles = []
+
+    def rec(k, st):
+        x = st.particle_q.numpy()
+        d = x[tip_v] - x[tip_c]
+        angles.append(np.arctan2(d[2], d[1]))
+
+    _run(m, s, 90, 1 / 60, record=rec)
+    a = np.unwrap(np.array(angles))
+    assert s.stats()["nan"] == 0
+    peak = a.max()
+    assert peak > 0.05  # it did twist
+    assert a[np.argmax(a):].min() < 0.5 * peak  # and came back
+    assert peak < np.pi  # bounded: the rod did not spin freely

@@ -1,0 +1,216 @@
+# SPDX-License-Identifier: Apache-2.0
+"""SolverProjectivePeridynamics: bad input, effects on demand, conservation, graph capture, calibration."""
+
+import numpy as np
+import pytest
+import warp as wp
+
+import newton
+import newton_nonlocal as nn
+from newton_nonlocal.solvers.peridynamics.calibration import KIND_SOLID, calibrate
+
+SOFT = nn.ElasticMaterial(youngs_modulus=1.0e5, poisson_ratio=0.3, density=1000.0, name="soft")
+
+
+def _box(material=SOFT, n=4, dx=0.02, gravity=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), lower=(0.0, 0.0, 0.1)):
+    b = newton.ModelBuilder(gravity=gravity)
+    lo = np.asarray(lower)
+    nn.add_elastic_box(b, lower=lo, upper=lo + n * dx, spacing=dx, material=material, velocity=velocity)
+    return b
+
+
+# ------------------------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(youngs_modulus=-1.0), "youngs_modulus"),
+        (dict(youngs_modulus=0.5), "below 1 Pa"),
+        (dict(poisson_ratio=0.5), "poisson_ratio"),
+        (dict(poisson_ratio=-1.2), "poisson_ratio"),
+        (dict(density=1.0e6), "density"),
+        (dict(damping=-0.1), "damping"),
+        (dict(deviatoric_fraction=1.5), "deviatoric_fraction"),
+        (dict(youngs_modulus=float("nan")), "finite"),
+    ],
+)
+def test_bad_material_names_the_field(kwargs, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        nn.ElasticMaterial(**kwargs)
+
+
+def test_bad_authoring_and_models():
+    b = newton.ModelBuilder()
+    with pytest.raises(ValueError, match="empty body"):
+        nn.add_elastic_box(b, lower=(0, 0, 0), upper=(0.001, 0.001, 0.001), spacing=0.01, material=SOFT)
+    with pytest.raises(TypeError, match="ElasticMaterial"):
+        nn.add_elastic_box(b, lower=(0, 0, 0), upper=(1, 1, 1), spacing=0.5, material=nn.WATER)
+    with pytest.raises(ValueError, match="spacing"):
+        nn.add_elastic_box(b, lower=(0, 0, 0), upper=(1, 1, 1), spacing=-0.1, material=SOFT)
+    with pytest.raises(ValueError, match="not finite"):
+        nn.add_elastic_particles(b, [[0, 0, float("nan")]], spacing=0.1, material=SOFT)
+    # a model without peridynamic particles
+    m = newton.ModelBuilder()
+    nn.SolverProjectivePeridynamics.register_custom_attributes(m)
+    m.add_particle((0, 0, 0), (0, 0, 0), 1.0, 0.1)
+    with pytest.raises(ValueError, match="no peridynamic particles"):
+        nn.SolverProjectivePeridynamics(m.finalize("cpu"))
+    with pytest.raises(ValueError, match="no 'pd' attributes"):
+        nn.SolverProjectivePeridynamics(newton.ModelBuilder().finalize("cpu"))
+    # particles without bonds: two particles farther apart than the horizon
+    b2 = newton.ModelBuilder()
+    nn.add_elastic_particles(b2, [[0, 0, 0], [1, 0, 0]], spacing=0.1, material=SOFT)
+    with pytest.raises(ValueError, match="no bond"):
+        nn.SolverProjectivePeridynamics(b2.finalize("cpu"))
+    # config
+    with pytest.raises(ValueError, match="iterations"):
+        nn.SolverProjectivePeridynamics.Config(iterations=0).validate()
+    with pytest.raises(ValueError, match="solver"):
+        nn.SolverProjectivePeridynamics.Config(solver="newton").validate()
+
+
+def test_nan_state_and_dt_are_rejected():
+    m = _box().finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    s0 = m.state()
+    with pytest.raises(ValueError, match="dt"):
+        s.step(s0, s0, None, None, float("nan"))
+    b = _box()
+    b.particle_q[3] = (float("nan"), 0.0, 0.0)
+    with pytest.raises(ValueError, match="particle 3 has a non-finite position"):
+        nn.SolverProjectivePeridynamics(b.finalize("cpu"))
+
+
+def test_shell_poisson_ratio_is_reported_as_not_representable():
+    b = newton.ModelBuilder()
+    nn.add_cloth_grid(b, center=(0, 0, 1), size=(0.2, 0.2), spacing=0.02, thickness=1e-3,
+                      material=nn.ElasticMaterial(poisson_ratio=0.45))
+    with pytest.warns(UserWarning, match="can only represent"):
+        nn.SolverProjectivePeridynamics(b.finalize("cpu"))
+
+
+# ------------------------------------------------------------------------------------------- calibration
+@pytest.mark.parametrize("nu", [-0.3, 0.0, 0.215, 0.3, 0.45])
+def test_calibration_reproduces_E_and_nu_on_the_lattice(nu):
+    """The homogeneous-strain stiffness of the discrete prototype (computed independently from the bond sums
+    here) has the requested Young's modulus and Poisson ratio along the lattice axes."""
+    from newton_nonlocal.solvers.peridynamics.calibration import prototype_offsets
+
+    E, V, ratio = 2.0e6, 1.0e-6, 2.1
+    c, kv, kd, nu_model = calibrate(KIND_SOLID, E, nu, V, ratio)
+    p = prototype_offsets(KIND_SOLID, ratio)[0]
+    n = p / np.linalg.norm(p, axis=1, keepdims=True)
+    C = 2.0 * c * V * np.einsum("bi,bj,bk,bl->ijkl", n, n, n, n)
+    W0 = len(p) * V
+    I = np.eye(3)
+    lam = 2.0 * kv * W0 / 9.0 - 2.0 * kd * W0 / 9.0
+    mu = kd * W0 / 3.0
+    C += lam * np.einsum("ij,kl->ijkl", I, I) + mu * (np.einsum("ik,jl->ijkl", I, I) + np.einsum("il,jk->ijkl", I, I))
+    S = np.linalg.inv(np.array([[C[0, 0, 0, 0], C[0, 0, 1, 1], C[0, 0, 2, 2]],
+                                [C[1, 1, 0, 0], C[1, 1, 1, 1], C[1, 1, 2, 2]],
+                                [C[2, 2, 0, 0], C[2, 2, 1, 1], C[2, 2, 2, 2]]]))
+    assert 1.0 / S[0, 0] == pytest.approx(E, rel=1e-6)
+    assert -S[0, 1] / S[0, 0] == pytest.approx(nu, abs=1e-6)
+    assert nu_model == pytest.approx(nu, abs=1e-6)
+
+
+def test_uniaxial_stretch_of_a_bar_gives_E():
+    """A bar pulled quasi-statically by a known force stretches by F L / (E A) within 5 % (after the surface
+    correction; measured in the bar's middle, away from the loaded and clamped ends)."""
+    E, dx, n_t = 1.0e5, 0.01, 4
+    Lb = 0.2
+    mat = nn.ElasticMaterial(youngs_modulus=E, poisson_ratio=0.25, density=100.0)
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    r = nn.add_elastic_box(b, lower=(0, 0, 0), upper=(Lb, n_t * dx, n_t * dx), spacing=dx, material=mat)
+    q0 = np.array(b.particle_q)
+    left = [i for i in r if q0[i, 0] < dx]
+    right = np.array([i for i in r if q0[i, 0] > Lb - dx])
+    nn.pin_particles(b, left)
+    m = b.finalize("cpu")
+    F = 0.01 * E * (n_t * dx) ** 2  # 1 % strain
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver="cg", iterations=4,
+                                                                                  drag=200.0))
+    s0, s1 = m.state(), m.state()
+    f = np.zeros((m.particle_count, 3), np.float32)
+    f[right, 0] = F / len(right)
+    for st in (s0, s1):
+        st.particle_f.assign(f)
+    for _ in range(150):
+        s.step(s0, s1, None, None, 2e-3)
+        s0, s1 = s1, s0
+    x = s0.particle_q.numpy()
+    sel = lambda x0: np.abs(q0[:, 0] - x0) < 0.5 * dx  # noqa: E731
+    a, c = 0.25 * Lb - 0.5 * dx, 0.75 * Lb - 0.5 * dx
+    strain = (x[sel(c), 0].mean() - x[sel(a), 0].mean()) / (c - a) - 1.0
+    assert strain == pytest.approx(0.01, rel=0.05), strain
+
+
+# ------------------------------------------------------------------------------------------- effects on demand
+def test_effects_on_demand():
+    m = _box().finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    assert s.active_effects == ("inertia", "elasticity", "finalize")
+    s0, s1 = m.state(), m.state()
+    s.step(s0, s1, None, None, 1 / 60)
+    assert s.pipeline.launch_counts.get("self_contact", 0) == 0
+    # two bodies in one world: contact appears
+    b = _box()
+    nn.add_elastic_box(b, lower=(0, 0, 0.3), upper=(0.08, 0.08, 0.38), spacing=0.02, material=SOFT)
+    s2 = nn.SolverProjectivePeridynamics(b.finalize("cpu"))
+    assert "self_contact" in s2.active_effects
+    s3 = nn.SolverProjectivePeridynamics(b.finalize("cpu"), nn.SolverProjectivePeridynamics.Config(self_collision=False))
+    assert "self_contact" not in s3.active_effects
+
+
+# ------------------------------------------------------------------------------------------- conservation
+def test_momentum_is_conserved_without_external_forces():
+    """Internal bond forces are pairwise equal and opposite: a free, spinning, deforming body keeps its linear
+    momentum to round-off and its angular momentum to the accuracy of the bond-length dashpot (exact here)."""
+    b = _box(material=nn.ElasticMaterial(youngs_modulus=1e5, poisson_ratio=0.3, density=1000.0, damping=0.01))
+    rng = np.random.default_rng(0)
+    b.particle_qd = [tuple(v) for v in rng.normal(0.0, 0.2, (len(b.particle_qd), 3))]
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver="cg", iterations=5,
+                                                                                  cg_tolerance=1e-7))
+    s0, s1 = m.state(), m.state()
+    mass = m.particle_mass.numpy()[:, None]
+
+    def P(st):
+        return (mass * st.particle_qd.numpy()).sum(0)
+
+    p0 = P(s0)
+    for _ in range(20):
+        s.step(s0, s1, None, None, 1 / 60)
+        s0, s1 = s1, s0
+    scale = np.abs(mass * s0.particle_qd.numpy()).sum()
+    assert np.abs(P(s0) - p0).max() < 1e-4 * scale
+    assert s.stats()["nan"] == 0
+
+
+# ------------------------------------------------------------------------------------------- graph capture
+def test_step_replays_from_a_graph(device):
+    def run(capture):
+        m = _box(gravity=(0, 0, -9.81), velocity=(0.5, 0, 0)).finalize(device)
+        s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=5))
+        s0, s1 = m.state(), m.state()
+        s.step(s0, s1, None, None, 1 / 60)
+        s0, s1 = s1, s0
+        if capture:
+            with wp.ScopedCapture(device=device) as cap:
+                s.step(s0, s1, None, None, 1 / 60)
+                s.step(s1, s0, None, None, 1 / 60)
+            for _ in range(3):
+                wp.capture_launch(cap.graph)
+        else:
+            for _ in range(3):
+                s.step(s0, s1, None, None, 1 / 60)
+                s.step(s1, s0, None, None, 1 / 60)
+        return s0.particle_q.numpy()
+
+    np.testing.assert_allclose(run(True), run(False), atol=1e-6)
+
+
+def test_memory_per_particle_is_within_budget():
+    m = _box(n=8).finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    mem = s.memory_bytes()
+    assert mem["per_particle"] < 2048, mem
