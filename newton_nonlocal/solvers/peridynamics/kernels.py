@@ -200,11 +200,28 @@ def local_step(
     coef: wp.array[wp.vec4],
     active: wp.array[wp.int32],
     floor: float,
+    x_n: wp.array[wp.vec3],
+    mass: wp.array[float],
+    inv_mass: wp.array[float],
+    collide: wp.array[wp.int32],
+    radius: wp.array[float],
+    world: wp.array[wp.int32],
+    damp: wp.array[float],
+    shapes: ShapeSet,
+    eps: float,
+    h: float,
+    contact_weight: float,
     F_out: wp.array[wp.mat33],
     G_out: wp.array[wp.mat33],
+    c_target: wp.array[wp.vec3],
+    c_weight: wp.array[float],
     stats: wp.array[float],
 ):
-    """Local step: ``F_i`` from the current iterate ``y_buf[k % 3]``, inversion recovery, and ``G_i``.
+    """Local step: ``F_i`` from the current iterate ``y_buf[k % 3]``, inversion recovery, ``G_i``, and the contact
+    projections: a particle whose path from ``x_n`` to its iterate enters a solid gets the projective constraint
+    ``w/2 |y - p|^2`` with ``p`` its first point of contact on that path moved out to ``radius`` clearance, and
+    ``w = contact_weight x`` its own diagonal (``m/h^2 + sum_j K_ij``). Contact is thereby part of the global
+    solve: a stiff body is stopped as a whole instead of having its contact layer flattened by a projection.
 
     Inversion recovery (thesis text after eq. 116): the thesis swaps two rows of ``F`` when ``det F < 0``.
     We use the rotation-variant SVD ``F = U diag(s) V^T`` (det U = det V = 1) and clamp every singular value
@@ -245,6 +262,36 @@ def local_step(
             G = (cf[2] / j3) * F + (cf[3] * j3) * (U * wp.transpose(V))
     F_out[i] = F
     G_out[i] = G
+    cw = float(0.0)
+    ct = yi
+    if collide[i] != 0 and inv_mass[i] > 0.0 and shapes.count > 0:
+        x0 = x_n[i]
+        ri = radius[i]
+        wi = world[i]
+        reach = wp.length(yi - x0) + ri
+        for k in range(shapes.count):
+            hit0, d0, n0, vs0 = shape_query(shapes, k, x0, wi, reach, eps)
+            if hit0 == 0:
+                continue
+            p = sweep_shape(shapes, k, x0, ct, wi, reach, ri, eps)
+            hit, d, n, vs = shape_query(shapes, k, p, wi, ri, eps)
+            if hit != 0 and d < ri:
+                p = p + (ri - d) * n
+                cw = 1.0
+            elif wp.length_sq(p - ct) > 0.0:
+                cw = 1.0
+            ct = p
+        if cw > 0.0:
+            inv_h = 1.0 / h
+            diag = mass[i] * inv_h * inv_h
+            for b in range(bond_start[i], bond_start[i + 1]):
+                j = bond_j[b]
+                r = wp.length(bond_xi[b])
+                w = 2.0 * vol[i] * vol[j] / (r * r)
+                diag += w * (coef_sum(cf) * (1.0 + damp[i] * inv_h) + coef_sum(coef[j]) * (1.0 + damp[j] * inv_h))
+            cw = contact_weight * diag
+    c_target[i] = ct
+    c_weight[i] = cw
 
 
 @wp.func
@@ -278,18 +325,6 @@ def bond_rhs(
     return ai * (1.0 + di) + aj * (1.0 + dj), ti + tj
 
 
-@wp.func
-def project_out(shapes: ShapeSet, x: wp.vec3, world: int, radius: float, eps: float):
-    """Push ``x`` out of every colliding shape to keep ``radius`` [m] clearance; returns (x, touching)."""
-    touch = int(0)
-    for k in range(shapes.count):
-        hit, d, n, vs = shape_query(shapes, k, x, world, radius, eps)
-        if hit != 0 and d < radius:
-            x = x + (radius - d) * n
-            touch = 1
-    return x, touch
-
-
 @wp.kernel
 def jacobi_step(
     y_buf: wp.array2d[wp.vec3],
@@ -304,21 +339,19 @@ def jacobi_step(
     damp: wp.array[float],
     F: wp.array[wp.mat33],
     G: wp.array[wp.mat33],
+    c_target: wp.array[wp.vec3],
+    c_weight: wp.array[float],
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
-    collide: wp.array[wp.int32],
-    radius: wp.array[float],
-    world: wp.array[wp.int32],
-    shapes: ShapeSet,
-    eps: float,
     h: float,
     gamma: float,
     stats: wp.array[float],
 ):
     """One Jacobi sweep of the global step (eq. 116) from ``y_buf[k % 3]`` into ``y_buf[(k+1) % 3]``, with the
     Chebyshev semi-iterative acceleration of Wang 2015 (``omega`` in ``scal``; 1 = plain Jacobi):
-    ``y_next = omega (gamma (y_hat - y_k) + y_k - y_prev) + y_prev``, then projection out of solids."""
+    ``y_next = omega (gamma (y_hat - y_k) + y_k - y_prev) + y_prev``; contacts enter as the constraints of the
+    local step."""
     i = wp.tid()
     k = int(scal[SC_K])
     c = k % 3
@@ -339,11 +372,10 @@ def jacobi_step(
         Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h)
         diag += Kij
         rhs += Kij * yj - t
-    y_hat = rhs / diag
+    cw = c_weight[i]
+    y_hat = (rhs + cw * c_target[i]) / (diag + cw)
     omega = scal[SC_OMEGA]
     y_new = omega * (gamma * (y_hat - yi) + yi - y_buf[p, i]) + y_buf[p, i]
-    if collide[i] != 0:
-        y_new, touch = project_out(shapes, y_new, world[i], radius[i], eps)
     if not (wp.isfinite(y_new[0]) and wp.isfinite(y_new[1]) and wp.isfinite(y_new[2])):
         wp.atomic_add(stats, ST_NAN, 1.0)
     wp.atomic_max(scal, SC_UPDATE, wp.length(y_new - yi))
@@ -515,6 +547,8 @@ def global_rhs(
     damp: wp.array[float],
     F: wp.array[wp.mat33],
     G: wp.array[wp.mat33],
+    c_target: wp.array[wp.vec3],
+    c_weight: wp.array[float],
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
@@ -548,6 +582,8 @@ def global_rhs(
             rhs -= t
             if active[j] == 0 or inv_mass[j] == 0.0:
                 rhs += Kij * yj
+        diag += c_weight[i]
+        rhs += c_weight[i] * c_target[i]
     for d in range(3):
         b_out[3 * i + d] = rhs[d]
         x_out[3 * i + d] = yi[d]
@@ -562,6 +598,7 @@ def global_matvec(
     vol: wp.array[float],
     coef: wp.array[wp.vec4],
     damp: wp.array[float],
+    c_weight: wp.array[float],
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
@@ -580,7 +617,7 @@ def global_matvec(
         ax = xi3
     else:
         inv_h = 1.0 / h
-        diag = mass[i] * inv_h * inv_h
+        diag = mass[i] * inv_h * inv_h + c_weight[i]
         off = wp.vec3(0.0)
         for b in range(bond_start[i], bond_start[i + 1]):
             j = bond_j[b]
@@ -596,20 +633,16 @@ def global_matvec(
 
 
 @wp.kernel
-def unflatten_to_next(x: wp.array[float], scal: wp.array[float], active: wp.array[wp.int32],
-                      collide: wp.array[wp.int32], inv_mass: wp.array[float], radius: wp.array[float],
-                      world: wp.array[wp.int32], shapes: ShapeSet, eps: float, gamma: float,
-                      y_buf: wp.array2d[wp.vec3], stats: wp.array[float]):
+def unflatten_to_next(x: wp.array[float], scal: wp.array[float], gamma: float, y_buf: wp.array2d[wp.vec3],
+                      stats: wp.array[float]):
     """Write the CG solution into ``y_buf[(k+1) % 3]``, Chebyshev-accelerated like :func:`jacobi_step` (omega 1:
-    none), with the projection out of solids."""
+    none)."""
     i = wp.tid()
     k = int(scal[SC_K])
     yi = y_buf[k % 3, i]
     yp = y_buf[(k + 2) % 3, i]
     y_hat = wp.vec3(x[3 * i], x[3 * i + 1], x[3 * i + 2])
     y_new = scal[SC_OMEGA] * (gamma * (y_hat - yi) + yi - yp) + yp
-    if active[i] != 0 and inv_mass[i] != 0.0 and collide[i] != 0:
-        y_new, touch = project_out(shapes, y_new, world[i], radius[i], eps)
     wp.atomic_max(scal, SC_UPDATE, wp.length(y_new - yi))
     y_buf[(k + 1) % 3, i] = y_new
 
@@ -628,6 +661,8 @@ def residual_and_energy(
     damp: wp.array[float],
     F: wp.array[wp.mat33],
     G: wp.array[wp.mat33],
+    c_target: wp.array[wp.vec3],
+    c_weight: wp.array[float],
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
@@ -643,7 +678,7 @@ def residual_and_energy(
     yi = y_buf[c, i]
     inv_h = 1.0 / h
     m_h2 = mass[i] * inv_h * inv_h
-    res = m_h2 * (yi - y_star[i])
+    res = m_h2 * (yi - y_star[i]) + c_weight[i] * (yi - c_target[i])
     e = float(0.0)
     ci = coef[i]
     Fi = F[i]

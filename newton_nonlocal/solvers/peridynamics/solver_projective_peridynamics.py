@@ -53,6 +53,8 @@ class _Elasticity(Effect):
         n, dev = solver._n, solver.device
         self.F = wp.zeros(n, dtype=wp.mat33, device=dev)
         self.G = wp.zeros(n, dtype=wp.mat33, device=dev)
+        self.c_target = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.c_weight = wp.zeros(n, dtype=float, device=dev)
         self.y_buf = wp.zeros((3, n), dtype=wp.vec3, device=dev)
         self.scal = wp.zeros(4, dtype=float, device=dev)
         self.flag = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -68,16 +70,19 @@ class _Elasticity(Effect):
     def _matvec(self, x, y, z, alpha, beta):
         s = self.solver
         self.launch(kernels.global_matvec, dim=s._n,
-                    inputs=[s._bond_start, s._bond_j, s._bond_xi, s._vol, s._coef, s._damp, s.model.particle_mass,
-                            s.model.particle_inv_mass, s._active, self._h, x, y, z, float(alpha), float(beta)],
+                    inputs=[s._bond_start, s._bond_j, s._bond_xi, s._vol, s._coef, s._damp, self.c_weight,
+                            s.model.particle_mass, s.model.particle_inv_mass, s._active, self._h, x, y, z,
+                            float(alpha), float(beta)],
                     device=s.device)
 
     def local(self):
         s = self.solver
         self.launch(kernels.local_step, dim=s._n,
                     inputs=[self.y_buf, self.scal, s._bond_start, s._bond_j, s._bond_xi, s._vol, s._kinv, s._kind,
-                            s._coef, s._active, s.config.inversion_floor],
-                    outputs=[self.F, self.G, s._stats], device=s.device)
+                            s._coef, s._active, s.config.inversion_floor, s._x_n, s.model.particle_mass,
+                            s.model.particle_inv_mass, s._collide, s._radius, s._world, s._damp, s._shapes, s._eps,
+                            self._h, s.config.contact_weight],
+                    outputs=[self.F, self.G, self.c_target, self.c_weight, s._stats], device=s.device)
 
     def _iterate(self, ctx):
         s = self.solver
@@ -87,20 +92,18 @@ class _Elasticity(Effect):
         if self.cg is None:
             self.launch(kernels.jacobi_step, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._x_n, s._y_star, s._bond_start, s._bond_j, s._bond_xi,
-                                s._vol, s._coef, s._damp, self.F, self.G, s.model.particle_mass,
-                                s.model.particle_inv_mass, s._active, s._collide, s._radius, s._world, s._shapes,
-                                s._eps, ctx.h, s._gamma, s._stats], device=dev)
+                                s._vol, s._coef, s._damp, self.F, self.G, self.c_target, self.c_weight,
+                                s.model.particle_mass, s.model.particle_inv_mass, s._active, ctx.h, s._gamma,
+                                s._stats], device=dev)
         else:
             self.launch(kernels.global_rhs, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._x_n, s._y_star, s._bond_start, s._bond_j, s._bond_xi,
-                                s._vol, s._coef, s._damp, self.F, self.G, s.model.particle_mass,
-                                s.model.particle_inv_mass, s._active, ctx.h],
+                                s._vol, s._coef, s._damp, self.F, self.G, self.c_target, self.c_weight,
+                                s.model.particle_mass, s.model.particle_inv_mass, s._active, ctx.h],
                         outputs=[self.b, self.xf, self.diag_inv], device=dev)
             self.cg.solve(self.b, self.xf)
             self.launch(kernels.unflatten_to_next, dim=s._n,
-                        inputs=[self.xf, self.scal, s._active, s._collide, s.model.particle_inv_mass, s._radius,
-                                s._world, s._shapes, s._eps, s._gamma],
-                        outputs=[self.y_buf, s._stats], device=dev)
+                        inputs=[self.xf, self.scal, s._gamma], outputs=[self.y_buf, s._stats], device=dev)
         use_cheb = 1 if cfg.solver in ("jacobi_chebyshev", "cg_chebyshev") else 0
         self.launch(kernels.next_iteration, dim=1,
                     inputs=[self.scal, cfg.chebyshev_rho, cfg.chebyshev_start, use_cheb, cfg.iterations,
@@ -244,13 +247,18 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         """``solver="cg"`` only: CG iteration cap per global solve."""
         inversion_floor: float = 0.1
         """Inversion recovery: singular values of ``F`` are clamped to at least this (thesis fig. 38)."""
-        surface_correction: bool = True
+        surface_correction: bool = False
         """Scale the bond stiffness of particles with fewer bonds than the prototype by the ratio of bond volumes
-        (the peridynamic 'skin' correction), so thin bodies keep their modulus."""
+        (the peridynamic 'volume' skin correction). Off by default: measured on the card-10 cantilever it makes
+        a 4-particle-thick beam 1.9x too stiff in bending (v/L 0.062 vs 0.120 without; elastica 0.1235) and a bar
+        1.4x too stiff in tension, because surface particles keep the bonds that carry those loads."""
         self_collision: bool = True
         """Contact between different bodies of one world (only runs if a world holds two or more bodies)."""
         contact_iterations: int = 2
         """Jacobi passes of the body-body contact per substep."""
+        contact_weight: float = 10.0
+        """Weight of a contact constraint relative to the particle's own diagonal in the global step (larger:
+        harder contact, slower Jacobi convergence). Non-penetration is enforced exactly after the solve."""
         drag: float = 0.0
         """Mass-proportional velocity damping [1/s] (0: off). It damps rigid motion too; meant for quasi-static
         relaxation (e.g. ``2 omega_1`` critically damps the first mode), not for physical damping (use the
@@ -562,6 +570,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         """Local step at ``y`` (or at the last step's final iterate) and the residual/energy sums."""
         e = self.pipeline.get("elasticity")
         dev = self.device
+        e._h = h
         if y is not None:
             e.scal.zero_()
             wp.copy(e.y_buf[0], y)
@@ -569,8 +578,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self._out.zero_()
         wp.launch(kernels.residual_and_energy, dim=self._n,
                   inputs=[e.y_buf, e.scal, self._x_n, self._y_star, self._bond_start, self._bond_j, self._bond_xi,
-                          self._vol, self._coef, self._damp, e.F, e.G, self.model.particle_mass,
-                          self.model.particle_inv_mass, self._active, h],
+                          self._vol, self._coef, self._damp, e.F, e.G, e.c_target, e.c_weight,
+                          self.model.particle_mass, self.model.particle_inv_mass, self._active, h],
                   outputs=[self._out], device=dev)
         return self._out.numpy()
 
