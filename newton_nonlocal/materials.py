@@ -93,9 +93,9 @@ class ElasticMaterial:
         deviatoric_fraction: share beta in [0, 1] of the thesis's deviatoric term (mu) in the bond stiffness
             mu + lambda / 2. It does not change the response to homogeneous strain; it sets how strongly
             non-affine deformation is resisted, which is the bending stiffness of shells and rods (thesis
-            fig. 42: "bending through mu"). In a solid it adds a nonlocal bending stiffness on top of the
-            continuum's (measured on the card-10 cantilever, 4 particles thick: v/L 0.120 at 0, 0.079 at 2/3;
-            elastica 0.1235). Default 0.1: close to the continuum, enough for inversion recovery.
+            fig. 42: "bending through mu"). In a thick body it adds a nonlocal bending stiffness on top of the
+            continuum's (the card-10 cantilever sags less at 2/3 than at 0; converged numbers are still open,
+            docs/peridynamics.md). Default 2/3 (mu = lambda).
         friction: Coulomb friction coefficient against solids and other bodies [-].
         name: label used in messages.
 
@@ -109,7 +109,7 @@ class ElasticMaterial:
     poisson_ratio: float = 0.25
     density: float = 1000.0
     damping: float = 0.0
-    deviatoric_fraction: float = 0.1
+    deviatoric_fraction: float = 2.0 / 3.0
     friction: float = 0.5
     name: str = "elastic"
 

@@ -13,6 +13,10 @@ EXAMPLES = [
     ("example_hydrostatic_tank.py", ["--num-frames", "30"]),
     ("example_rotating_patch_2d.py", ["--num-frames", "50"]),
     ("example_dam_break_3d.py", ["--num-frames", "10", "--spacing", "0.05"]),
+    ("example_cantilever.py", ["--num-frames", "5"]),
+    ("example_squashed_bunny.py", ["--num-frames", "120"]),
+    ("example_cloth_drape.py", ["--num-frames", "60"]),
+    ("example_twisting_rod.py", ["--num-frames", "60"]),
 ]
 
 

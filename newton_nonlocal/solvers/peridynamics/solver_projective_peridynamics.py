@@ -249,9 +249,9 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         """Inversion recovery: singular values of ``F`` are clamped to at least this (thesis fig. 38)."""
         surface_correction: bool = False
         """Scale the bond stiffness of particles with fewer bonds than the prototype by the ratio of bond volumes
-        (the peridynamic 'volume' skin correction). Off by default: measured on the card-10 cantilever it makes
-        a 4-particle-thick beam 1.9x too stiff in bending (v/L 0.062 vs 0.120 without; elastica 0.1235) and a bar
-        1.4x too stiff in tension, because surface particles keep the bonds that carry those loads."""
+        (the peridynamic 'volume' skin correction). Off by default: measured on a 4 x 4 particle bar in tension it
+        overshoots to 28 % too stiff (12 % too soft without it), and it stiffens the card-10 cantilever further,
+        because surface particles keep most of the bonds that carry axial loads."""
         self_collision: bool = True
         """Contact between different bodies of one world (only runs if a world holds two or more bodies)."""
         contact_iterations: int = 2
