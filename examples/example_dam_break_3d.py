@@ -14,7 +14,6 @@ Runs:
 """
 
 import numpy as np
-import warp as wp
 
 import newton
 import newton.examples

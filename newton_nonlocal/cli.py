@@ -35,7 +35,6 @@ def demo(argv=None) -> int:
     p.add_argument("--out", default="out", help="output folder")
     a = p.parse_args(argv)
 
-    import numpy as np
     import warp as wp
 
     wp.config.quiet = True

@@ -147,7 +147,7 @@ def test_cloth_drapes_over_a_sphere_without_tunnelling_or_overstretch():
     cloth = nn.ElasticMaterial(youngs_modulus=1e5, poisson_ratio=0.2, density=300.0, damping=1e-3,
                                deviatoric_fraction=0.05, name="soft cloth")
     b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
-    r = nn.add_cloth_grid(b, center=(0, 0, 0.16), size=(0.4, 0.4), spacing=0.02, thickness=1e-3, material=cloth)
+    nn.add_cloth_grid(b, center=(0, 0, 0.16), size=(0.4, 0.4), spacing=0.02, thickness=1e-3, material=cloth)
     R = 0.1
     b.add_shape_sphere(-1, xform=wp.transform((0.0, 0.0, 0.0), wp.quat_identity()), radius=R)
     b.add_ground_plane(height=-0.12)

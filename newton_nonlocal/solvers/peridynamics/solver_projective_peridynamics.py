@@ -378,7 +378,6 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         if np.any(material[pd] >= nmat):
             raise ValueError("SolverProjectivePeridynamics: a particle references an unknown pd material row")
         nu = ns.material_poisson_ratio.numpy()
-        rho = ns.material_density.numpy()
         damping = ns.material_damping.numpy()
         beta = ns.material_deviatoric_fraction.numpy()
         friction = ns.material_friction.numpy()
