@@ -164,19 +164,17 @@ def test_effects_on_demand():
 
 
 # ------------------------------------------------------------------------------------------- conservation
-@pytest.mark.xfail(strict=True, reason=(
-    "measured: linear momentum drifts by 2.5 % of the momentum scale (6 % of the total momentum) in 20 steps "
-    "with cg, cg_tolerance 1e-7. The pair terms of eq. 116 cancel exactly, so the drift is the global solve's "
-    "float32 residual: the system is solved for absolute positions, whose round-off (btol 1e-6 |b|) is large "
-    "against the step's displacements. Fix: solve for the displacement y - y0."))
-def test_momentum_is_conserved_without_external_forces():
+@pytest.mark.parametrize("solver", ["cg", "jacobi_chebyshev"])
+def test_momentum_is_conserved_without_external_forces(solver):
     """Internal bond forces are pairwise equal and opposite: a free, spinning, deforming body keeps its linear
-    momentum up to the residual of the global solve."""
+    momentum: CG up to its residual (displacement form; measured 2.7e-6 of the momentum scale in 20 steps, it was
+    2.5e-2 when solving for absolute positions), truncated Jacobi sweeps through the per-body momentum
+    restoration (measured 7.4e-6; 8.7e-2 without it)."""
     b = _box(material=nn.ElasticMaterial(youngs_modulus=1e5, poisson_ratio=0.3, density=1000.0, damping=0.01))
     rng = np.random.default_rng(0)
     b.particle_qd = [tuple(v) for v in rng.normal(0.0, 0.2, (len(b.particle_qd), 3))]
     m = b.finalize("cpu")
-    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver="cg", iterations=5,
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver=solver, iterations=5,
                                                                                   cg_tolerance=1e-7))
     s0, s1 = m.state(), m.state()
     mass = m.particle_mass.numpy()[:, None]
@@ -189,7 +187,7 @@ def test_momentum_is_conserved_without_external_forces():
         s.step(s0, s1, None, None, 1 / 60)
         s0, s1 = s1, s0
     scale = np.abs(mass * s0.particle_qd.numpy()).sum()
-    assert np.abs(P(s0) - p0).max() < 1e-3 * scale
+    assert np.abs(P(s0) - p0).max() < 1e-4 * scale
     assert s.stats()["nan"] == 0
 
 

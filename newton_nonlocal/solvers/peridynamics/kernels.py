@@ -557,36 +557,33 @@ def global_rhs(
     x_out: wp.array[float],
     diag_inv: wp.array[float],
 ):
-    """Right-hand side of the global step for fixed targets (eq. 116) as a flat ``3n`` vector; fixed
-    (kinematic, inactive) particles are eliminated: their rows are identities and their known positions move to
-    the right-hand side of their neighbours, so the matrix stays symmetric."""
+    """Right-hand side of the global step for fixed targets (eq. 116) in displacement form, ``b - A y_k`` as a
+    flat ``3n`` vector (the unknown is ``y - y_k``: solving for absolute positions put their float32 round-off
+    into the momentum). Fixed (kinematic, inactive) particles are eliminated: their rows are identities with a
+    zero right-hand side, so the matrix stays symmetric."""
     i = wp.tid()
     c = int(scal[SC_K]) % 3
     yi = y_buf[c, i]
     fixed = active[i] == 0 or inv_mass[i] == 0.0
     rhs = wp.vec3(0.0)
     diag = float(1.0)
-    if fixed:
-        rhs = yi
-    else:
+    if not fixed:
         inv_h = 1.0 / h
         m_h2 = mass[i] * inv_h * inv_h
         diag = m_h2
-        rhs = m_h2 * y_star[i]
+        rhs = m_h2 * (y_star[i] - yi)
         xni = x_n[i]
         for b in range(bond_start[i], bond_start[i + 1]):
             j = bond_j[b]
             yj = y_buf[c, j]
             Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h)
             diag += Kij
-            rhs -= t
-            if active[j] == 0 or inv_mass[j] == 0.0:
-                rhs += Kij * yj
+            rhs += Kij * (yj - yi) - t
         diag += c_weight[i]
-        rhs += c_weight[i] * c_target[i]
+        rhs += c_weight[i] * (c_target[i] - yi)
     for d in range(3):
         b_out[3 * i + d] = rhs[d]
-        x_out[3 * i + d] = yi[d]
+        x_out[3 * i + d] = 0.0
         diag_inv[3 * i + d] = 1.0 / diag
 
 
@@ -635,13 +632,13 @@ def global_matvec(
 @wp.kernel
 def unflatten_to_next(x: wp.array[float], scal: wp.array[float], gamma: float, y_buf: wp.array2d[wp.vec3],
                       stats: wp.array[float]):
-    """Write the CG solution into ``y_buf[(k+1) % 3]``, Chebyshev-accelerated like :func:`jacobi_step` (omega 1:
+    """Write ``y_k`` + the CG displacement into ``y_buf[(k+1) % 3]``, Chebyshev-accelerated like :func:`jacobi_step` (omega 1:
     none)."""
     i = wp.tid()
     k = int(scal[SC_K])
     yi = y_buf[k % 3, i]
     yp = y_buf[(k + 2) % 3, i]
-    y_hat = wp.vec3(x[3 * i], x[3 * i + 1], x[3 * i + 2])
+    y_hat = yi + wp.vec3(x[3 * i], x[3 * i + 1], x[3 * i + 2])
     y_new = scal[SC_OMEGA] * (gamma * (y_hat - yi) + yi - yp) + yp
     wp.atomic_max(scal, SC_UPDATE, wp.length(y_new - yi))
     y_buf[(k + 1) % 3, i] = y_new
@@ -701,3 +698,52 @@ def residual_and_energy(
     if inv_mass[i] > 0.0:
         wp.atomic_add(out, 0, wp.length_sq(res))
     wp.atomic_add(out, 1, e)
+
+
+@wp.kernel
+def momentum_error(
+    y_buf: wp.array2d[wp.vec3],
+    scal: wp.array[float],
+    y_star: wp.array[wp.vec3],
+    c_target: wp.array[wp.vec3],
+    c_weight: wp.array[float],
+    mass: wp.array[float],
+    active: wp.array[wp.int32],
+    body: wp.array[wp.int32],
+    body_free: wp.array[wp.int32],
+    h: float,
+    body_sum: wp.array[wp.vec3],
+):
+    """Per free body: ``sum_i m_i (y_i - y*_i) - h^2 c_i (p_i - y_i)``, the linear momentum (times h) that the
+    iterate has gained beyond the contact impulses. Zero for an exact solve (the bond terms cancel in pairs);
+    a truncated Jacobi/Chebyshev iteration does not conserve it (measured: 8.7 % of a free body's momentum
+    scale in 20 steps of 5 sweeps)."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    b = body[i]
+    if body_free[b] == 0:
+        return
+    y = y_buf[int(scal[SC_K]) % 3, i]
+    wp.atomic_add(body_sum, b, mass[i] * (y - y_star[i]) - (h * h * c_weight[i]) * (c_target[i] - y))
+
+
+@wp.kernel
+def momentum_fix(
+    y_buf: wp.array2d[wp.vec3],
+    scal: wp.array[float],
+    active: wp.array[wp.int32],
+    body: wp.array[wp.int32],
+    body_free: wp.array[wp.int32],
+    body_mass: wp.array[float],
+    body_sum: wp.array[wp.vec3],
+):
+    """Remove that momentum error by a uniform shift of each free body (it changes no bond)."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    b = body[i]
+    if body_free[b] == 0:
+        return
+    c = int(scal[SC_K]) % 3
+    y_buf[c, i] = y_buf[c, i] - body_sum[b] / body_mass[b]

@@ -115,6 +115,15 @@ class _Elasticity(Effect):
         self.launch(kernels.start_iterations, dim=s._n, inputs=[s._y0, self.scal, self.y_buf], device=s.device)
         self.flag.fill_(1)
         wp.capture_while(self.flag, self._iterate, ctx=ctx)
+        if self.cg is None and s.config.conserve_momentum and s._any_free_body:
+            s._body_sum.zero_()
+            self.launch(kernels.momentum_error, dim=s._n,
+                        inputs=[self.y_buf, self.scal, s._y_star, self.c_target, self.c_weight,
+                                s.model.particle_mass, s._active, s._body, s._body_free, ctx.h],
+                        outputs=[s._body_sum], device=s.device)
+            self.launch(kernels.momentum_fix, dim=s._n,
+                        inputs=[self.y_buf, self.scal, s._active, s._body, s._body_free, s._body_mass, s._body_sum],
+                        device=s.device)
 
 
 class _SelfContact(Effect):
@@ -256,6 +265,9 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         """Contact between different bodies of one world (only runs if a world holds two or more bodies)."""
         contact_iterations: int = 2
         """Jacobi passes of the body-body contact per substep."""
+        conserve_momentum: bool = True
+        """Jacobi solvers: after the iterations, shift each free body (no kinematic or attached particle) so that
+        its linear momentum is what an exact solve gives (truncated Jacobi sweeps do not conserve it)."""
         contact_weight: float = 10.0
         """Weight of a contact constraint relative to the particle's own diagonal in the global step (larger:
         harder contact, slower Jacobi convergence). Non-penetration is enforced exactly after the solve."""
@@ -439,6 +451,21 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self._attach_body = ns.attach_body
         self._attach_offset = ns.attach_offset
         self._has_attach = bool(np.any(ns.attach_body.numpy()[pd] >= 0)) if model.body_count else False
+        # free bodies (no kinematic or attached particle): their momentum is restored after truncated iterations
+        nbody = len(kinds)
+        pmass = model.particle_mass.numpy()
+        attached = ns.attach_body.numpy() >= 0
+        free = np.ones(nbody, np.int32)
+        bmass = np.zeros(nbody, np.float64)
+        for bid in np.unique(body[pd]):
+            sel = pd & (body == bid)
+            bmass[bid] = float(np.sum(pmass[sel]))
+            if np.any(pmass[sel] <= 0.0) or np.any(attached[sel]):
+                free[bid] = 0
+        self._any_free_body = bool(np.any(free[np.unique(body[pd])] == 1))
+        self._body_free = wp.array(free, dtype=wp.int32, device=dev)
+        self._body_mass = wp.array(np.maximum(bmass, 1e-30).astype(np.float32), dtype=float, device=dev)
+        self._body_sum = wp.zeros(nbody, dtype=wp.vec3, device=dev)
         if np.any(ns.attach_body.numpy()[pd] >= max(model.body_count, 0)):
             raise ValueError("SolverProjectivePeridynamics: a particle is attached to a body index the model lacks")
         radius = model.particle_radius.numpy()
