@@ -174,8 +174,8 @@ def test_momentum_is_conserved_without_external_forces(solver):
     rng = np.random.default_rng(0)
     b.particle_qd = [tuple(v) for v in rng.normal(0.0, 0.2, (len(b.particle_qd), 3))]
     m = b.finalize("cpu")
-    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver=solver, iterations=5,
-                                                                                  cg_tolerance=1e-7))
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(
+        solver=solver, iterations=5, cg_tolerance=1e-7, conserve_momentum=True))
     s0, s1 = m.state(), m.state()
     mass = m.particle_mass.numpy()[:, None]
 

@@ -434,6 +434,7 @@ def self_contact(
     world: wp.array[wp.int32],
     max_radius: float,
     stats: wp.array[float],
+    body_touch: wp.array[wp.int32],
     y_out: wp.array[wp.vec3],
 ):
     """Contact between particles of different bodies (position-based, Jacobi-averaged, with Coulomb friction
@@ -472,6 +473,7 @@ def self_contact(
         cnt += 1
     if cnt > 0:
         wp.atomic_add(stats, ST_CONTACTS, float(cnt))
+        body_touch[body[i]] = 1
         y_out[i] = yi + dsum / float(cnt)
     else:
         y_out[i] = yi
@@ -493,9 +495,11 @@ def finalize(
     eps: float,
     h: float,
     drag: float,
+    body: wp.array[wp.int32],
     x_out: wp.array[wp.vec3],
     v_out: wp.array[wp.vec3],
     stats: wp.array[float],
+    body_touch: wp.array[wp.int32],
 ):
     """Swept collision of the step's path (no tunnelling), Coulomb friction against solids and the velocity
     update ``v = (y - x_n) / (h (1 + h drag))`` (``drag`` [1/s]: optional mass-proportional damping)."""
@@ -516,6 +520,7 @@ def finalize(
             hit, d, n, vs = shape_query(shapes, k, y, wi, radius[i] * 1.01, eps)
             if hit == 0:
                 continue
+            body_touch[body[i]] = 1
             if d < radius[i]:
                 y = y + (radius[i] - d) * n
             # Coulomb friction: normal motion blocked this step bounds the tangential slip removed
@@ -713,11 +718,14 @@ def momentum_error(
     body_free: wp.array[wp.int32],
     h: float,
     body_sum: wp.array[wp.vec3],
+    body_touch: wp.array[wp.int32],
 ):
-    """Per free body: ``sum_i m_i (y_i - y*_i) - h^2 c_i (p_i - y_i)``, the linear momentum (times h) that the
-    iterate has gained beyond the contact impulses. Zero for an exact solve (the bond terms cancel in pairs);
-    a truncated Jacobi/Chebyshev iteration does not conserve it (measured: 8.7 % of a free body's momentum
-    scale in 20 steps of 5 sweeps)."""
+    """Per free body: ``sum_i m_i (y_i - y*_i)``, the linear momentum (times h) that the iterate has gained.
+    Zero for an exact solve of a body without contacts (the bond terms cancel in pairs); a truncated
+    Jacobi/Chebyshev iteration does not conserve it (measured: 8.7 % of a free body's momentum scale in 20 steps
+    of 5 sweeps). Bodies that touched a solid or another body (in this iteration or in the previous substep's
+    contact passes) are flagged in ``body_touch`` and left alone: their momentum change is the contact's, which
+    a truncated iteration does not resolve either."""
     i = wp.tid()
     if active[i] == 0:
         return
@@ -725,7 +733,9 @@ def momentum_error(
     if body_free[b] == 0:
         return
     y = y_buf[int(scal[SC_K]) % 3, i]
-    wp.atomic_add(body_sum, b, mass[i] * (y - y_star[i]) - (h * h * c_weight[i]) * (c_target[i] - y))
+    if c_weight[i] > 0.0:
+        body_touch[b] = 1
+    wp.atomic_add(body_sum, b, mass[i] * (y - y_star[i]))
 
 
 @wp.kernel
@@ -737,13 +747,14 @@ def momentum_fix(
     body_free: wp.array[wp.int32],
     body_mass: wp.array[float],
     body_sum: wp.array[wp.vec3],
+    body_touch: wp.array[wp.int32],
 ):
-    """Remove that momentum error by a uniform shift of each free body (it changes no bond)."""
+    """Remove that momentum error by a uniform shift of each free body without contact (it changes no bond)."""
     i = wp.tid()
     if active[i] == 0:
         return
     b = body[i]
-    if body_free[b] == 0:
+    if body_free[b] == 0 or body_touch[b] != 0:
         return
     c = int(scal[SC_K]) % 3
     y_buf[c, i] = y_buf[c, i] - body_sum[b] / body_mass[b]

@@ -120,10 +120,11 @@ class _Elasticity(Effect):
             self.launch(kernels.momentum_error, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._y_star, self.c_target, self.c_weight,
                                 s.model.particle_mass, s._active, s._body, s._body_free, ctx.h],
-                        outputs=[s._body_sum], device=s.device)
+                        outputs=[s._body_sum, s._body_touch], device=s.device)
             self.launch(kernels.momentum_fix, dim=s._n,
-                        inputs=[self.y_buf, self.scal, s._active, s._body, s._body_free, s._body_mass, s._body_sum],
-                        device=s.device)
+                        inputs=[self.y_buf, self.scal, s._active, s._body, s._body_free, s._body_mass, s._body_sum,
+                                s._body_touch], device=s.device)
+            s._body_touch.zero_()  # collects this substep's contacts for the next one
 
 
 class _SelfContact(Effect):
@@ -149,7 +150,8 @@ class _SelfContact(Effect):
         for _ in range(s.config.contact_iterations):
             self.launch(kernels.self_contact, dim=s._n,
                         inputs=[self.grid.id, self.y, s._x_n, s._body, s._active, s._collide,
-                                s.model.particle_inv_mass, s._radius, s._fric, s._world, s._r_max, s._stats],
+                                s.model.particle_inv_mass, s._radius, s._fric, s._world, s._r_max, s._stats,
+                                s._body_touch],
                         outputs=[self.tmp], device=dev)
             self.launch(_copy_back, dim=s._n, inputs=[self.tmp, self.y], device=dev)
         self.launch(_write_current, dim=s._n, inputs=[self.y, e.scal, e.y_buf], device=dev)
@@ -165,8 +167,8 @@ class _Finalize(Effect):
         e = s.pipeline.get("elasticity")
         self.launch(kernels.finalize, dim=s._n,
                     inputs=[e.y_buf, e.scal, s._x_n, s._y_star, s._active, s._collide, s.model.particle_inv_mass,
-                            s._radius, s._fric, s._world, s._shapes, s._eps, ctx.h, s.config.drag],
-                    outputs=[ctx.x, ctx.v, s._stats], device=s.device)
+                            s._radius, s._fric, s._world, s._shapes, s._eps, ctx.h, s.config.drag, s._body],
+                    outputs=[ctx.x, ctx.v, s._stats, s._body_touch], device=s.device)
 
 
 @wp.kernel
@@ -265,9 +267,13 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         """Contact between different bodies of one world (only runs if a world holds two or more bodies)."""
         contact_iterations: int = 2
         """Jacobi passes of the body-body contact per substep."""
-        conserve_momentum: bool = True
-        """Jacobi solvers: after the iterations, shift each free body (no kinematic or attached particle) so that
-        its linear momentum is what an exact solve gives (truncated Jacobi sweeps do not conserve it)."""
+        conserve_momentum: bool = False
+        """Jacobi solvers: after the iterations, shift each free body (no kinematic or attached particle) that
+        touched nothing in the last substep so that its linear momentum is what an exact solve gives (truncated
+        Jacobi sweeps do not conserve it: measured 8.7e-2 of a free body's momentum scale in 20 steps of 5
+        sweeps, 7.4e-6 with this on). Off by default: a body that bounces in and out of contact gets shifted on
+        its free substeps, which kept a stiff block on a soft one from settling (measured 0.037 m/s after 4 s,
+        tests/stability). Angular momentum is not restored."""
         contact_weight: float = 10.0
         """Weight of a contact constraint relative to the particle's own diagonal in the global step (larger:
         harder contact, slower Jacobi convergence). Non-penetration is enforced exactly after the solve."""
@@ -466,6 +472,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self._body_free = wp.array(free, dtype=wp.int32, device=dev)
         self._body_mass = wp.array(np.maximum(bmass, 1e-30).astype(np.float32), dtype=float, device=dev)
         self._body_sum = wp.zeros(nbody, dtype=wp.vec3, device=dev)
+        self._body_touch = wp.zeros(nbody, dtype=wp.int32, device=dev)
         if np.any(ns.attach_body.numpy()[pd] >= max(model.body_count, 0)):
             raise ValueError("SolverProjectivePeridynamics: a particle is attached to a body index the model lacks")
         radius = model.particle_radius.numpy()
