@@ -758,3 +758,154 @@ def momentum_fix(
         return
     c = int(scal[SC_K]) % 3
     y_buf[c, i] = y_buf[c, i] - body_sum[b] / body_mass[b]
+
+
+# ----------------------------------------------------------------------------- Anderson acceleration
+
+AA_MAX = 6
+aa_vec = wp.types.vector(length=AA_MAX, dtype=float)
+aa_mat = wp.types.matrix(shape=(AA_MAX, AA_MAX), dtype=float)
+
+
+@wp.kernel
+def aa_record(
+    y_buf: wp.array2d[wp.vec3],
+    scal: wp.array[float],
+    depth: int,
+    f_prev: wp.array[wp.vec3],
+    g_prev: wp.array[wp.vec3],
+    dF: wp.array2d[wp.vec3],
+    dG: wp.array2d[wp.vec3],
+):
+    """Anderson (type II, Walker & Ni 2011) history of the local/global map ``g = M(x)``: with ``f = g - x``,
+    store ``dF = f_k - f_(k-1)`` and ``dG = g_k - g_(k-1)`` in slot ``(k-1) % depth``."""
+    i = wp.tid()
+    k = int(scal[SC_K])
+    x = y_buf[k % 3, i]
+    g = y_buf[(k + 1) % 3, i]
+    f = g - x
+    if k > 0:
+        s = (k - 1) % depth
+        dF[s, i] = f - f_prev[i]
+        dG[s, i] = g - g_prev[i]
+    f_prev[i] = f
+    g_prev[i] = g
+
+
+@wp.kernel
+def aa_dots(
+    scal: wp.array[float],
+    depth: int,
+    n: int,
+    chunk: int,
+    f_prev: wp.array[wp.vec3],
+    dF: wp.array2d[wp.vec3],
+    sums: wp.array[float],
+):
+    """Blocked reduction of ``dF^T dF`` (upper triangle) and ``dF^T f`` into ``sums`` (one thread per chunk of
+    particles, then one atomic per entry and chunk)."""
+    t = wp.tid()
+    k = int(scal[SC_K])
+    m = wp.min(k, depth)
+    if m == 0:
+        return
+    M = aa_mat()
+    r = aa_vec()
+    start = t * chunk
+    end = wp.min(start + chunk, n)
+    for i in range(start, end):
+        fi = f_prev[i]
+        for a in range(m):
+            da = dF[a, i]
+            r[a] = r[a] + wp.dot(da, fi)
+            for b in range(a, m):
+                M[a, b] = M[a, b] + wp.dot(da, dF[b, i])
+    for a in range(m):
+        wp.atomic_add(sums, AA_MAX * AA_MAX + a, r[a])
+        for b in range(a, m):
+            wp.atomic_add(sums, a * AA_MAX + b, M[a, b])
+
+
+@wp.kernel
+def aa_solve(scal: wp.array[float], depth: int, sums: wp.array[float], gamma: wp.array[float]):
+    """Solve the regularised normal equations ``(dF^T dF + eps) gamma = dF^T f`` (Gaussian elimination with
+    partial pivoting, at most AA_MAX unknowns) on one thread."""
+    k = int(scal[SC_K])
+    m = wp.min(k, depth)
+    A = aa_mat()
+    r = aa_vec()
+    tr = float(0.0)
+    for a in range(AA_MAX):
+        for b in range(AA_MAX):
+            if a < m and b < m:
+                if b >= a:
+                    A[a, b] = sums[a * AA_MAX + b]
+                else:
+                    A[a, b] = sums[b * AA_MAX + a]
+            elif a == b:
+                A[a, b] = 1.0
+        if a < m:
+            r[a] = sums[AA_MAX * AA_MAX + a]
+            tr += A[a, a]
+    for a in range(m):
+        A[a, a] = A[a, a] + 1.0e-8 * tr + 1.0e-30
+    # elimination
+    for c in range(AA_MAX):
+        piv = c
+        best = wp.abs(A[c, c])
+        for rr in range(c + 1, AA_MAX):
+            if wp.abs(A[rr, c]) > best:
+                best = wp.abs(A[rr, c])
+                piv = rr
+        if piv != c:
+            for cc in range(AA_MAX):
+                tmp = A[c, cc]
+                A[c, cc] = A[piv, cc]
+                A[piv, cc] = tmp
+            tmp2 = r[c]
+            r[c] = r[piv]
+            r[piv] = tmp2
+        d = A[c, c]
+        if wp.abs(d) < 1.0e-30:
+            d = 1.0e-30
+        for rr in range(c + 1, AA_MAX):
+            fct = A[rr, c] / d
+            for cc in range(c, AA_MAX):
+                A[rr, cc] = A[rr, cc] - fct * A[c, cc]
+            r[rr] = r[rr] - fct * r[c]
+    x = aa_vec()
+    for q in range(AA_MAX):
+        c = AA_MAX - 1 - q
+        acc = r[c]
+        for cc in range(c + 1, AA_MAX):
+            acc = acc - A[c, cc] * x[cc]
+        d = A[c, c]
+        if wp.abs(d) < 1.0e-30:
+            d = 1.0e-30
+        x[c] = acc / d
+    for a in range(AA_MAX):
+        if a < m and wp.isfinite(x[a]):
+            gamma[a] = x[a]
+        else:
+            gamma[a] = 0.0
+    for q in range(AA_MAX * AA_MAX + AA_MAX):
+        sums[q] = 0.0
+
+
+@wp.kernel
+def aa_update(
+    scal: wp.array[float],
+    depth: int,
+    gamma: wp.array[float],
+    dG: wp.array2d[wp.vec3],
+    y_buf: wp.array2d[wp.vec3],
+):
+    """``x_(k+1) = g_k - dG gamma`` into ``y_buf[(k+1) % 3]``."""
+    i = wp.tid()
+    k = int(scal[SC_K])
+    m = wp.min(k, depth)
+    nx = (k + 1) % 3
+    g = y_buf[nx, i]
+    for a in range(m):
+        g = g - gamma[a] * dG[a, i]
+    y_buf[nx, i] = g

@@ -66,6 +66,27 @@ class _Elasticity(Effect):
             self.cg = PCG(3 * n, dev, self._matvec, self.diag_inv, 0.0, cfg.cg_max_iterations,
                           launch=solver.pipeline.launcher(self.name), rtol=cfg.cg_tolerance, btol=1.0e-6)
         self._h = 0.0
+        self.aa_depth = int(cfg.anderson_depth)
+        if self.aa_depth:
+            self.f_prev = wp.zeros(n, dtype=wp.vec3, device=dev)
+            self.g_prev = wp.zeros(n, dtype=wp.vec3, device=dev)
+            self.dF = wp.zeros((self.aa_depth, n), dtype=wp.vec3, device=dev)
+            self.dG = wp.zeros((self.aa_depth, n), dtype=wp.vec3, device=dev)
+            self.aa_sums = wp.zeros(kernels.AA_MAX * kernels.AA_MAX + kernels.AA_MAX, dtype=float, device=dev)
+            self.aa_gamma = wp.zeros(kernels.AA_MAX, dtype=float, device=dev)
+            self.aa_chunk = 256
+            self.aa_blocks = (n + self.aa_chunk - 1) // self.aa_chunk
+
+    def _anderson(self):
+        s = self.solver
+        dev, d = s.device, self.aa_depth
+        self.launch(kernels.aa_record, dim=s._n,
+                    inputs=[self.y_buf, self.scal, d, self.f_prev, self.g_prev, self.dF, self.dG], device=dev)
+        self.launch(kernels.aa_dots, dim=self.aa_blocks,
+                    inputs=[self.scal, d, s._n, self.aa_chunk, self.f_prev, self.dF, self.aa_sums], device=dev)
+        self.launch(kernels.aa_solve, dim=1, inputs=[self.scal, d, self.aa_sums, self.aa_gamma], device=dev)
+        self.launch(kernels.aa_update, dim=s._n, inputs=[self.scal, d, self.aa_gamma, self.dG, self.y_buf],
+                    device=dev)
 
     def _matvec(self, x, y, z, alpha, beta):
         s = self.solver
@@ -104,7 +125,9 @@ class _Elasticity(Effect):
             self.cg.solve(self.b, self.xf)
             self.launch(kernels.unflatten_to_next, dim=s._n,
                         inputs=[self.xf, self.scal, s._gamma], outputs=[self.y_buf, s._stats], device=dev)
-        use_cheb = 1 if cfg.solver in ("jacobi_chebyshev", "cg_chebyshev") else 0
+        if self.aa_depth:
+            self._anderson()
+        use_cheb = 1 if cfg.solver in ("jacobi_chebyshev", "cg_chebyshev") and not self.aa_depth else 0
         self.launch(kernels.next_iteration, dim=1,
                     inputs=[self.scal, cfg.chebyshev_rho, cfg.chebyshev_start, use_cheb, cfg.iterations,
                             cfg.tolerance * s.spacing_min, s._stats, self.flag], device=dev)
@@ -267,6 +290,10 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         """Contact between different bodies of one world (only runs if a world holds two or more bodies)."""
         contact_iterations: int = 2
         """Jacobi passes of the body-body contact per substep."""
+        anderson_depth: int = 0
+        """Anderson acceleration of the local/global iteration (Walker & Ni 2011; Peng et al. 2018 for projective
+        dynamics) with this many previous iterates, 1..6 (0: off; replaces the Chebyshev weights). For stiff,
+        slender, quasi-static bodies, where the plain iteration contracts by ~1 - c (t/L)^2 per iteration."""
         conserve_momentum: bool = False
         """Jacobi solvers: after the iterations, shift each free body (no kinematic or attached particle) that
         touched nothing in the last substep so that its linear momentum is what an exact solve gives (truncated
@@ -310,6 +337,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                 bad("cg_max_iterations", "must be >= 1")
             if not (0.0 < self.inversion_floor <= 1.0):
                 bad("inversion_floor", "must be in (0, 1]")
+            if not (isinstance(self.anderson_depth, int) and 0 <= self.anderson_depth <= 6):
+                bad("anderson_depth", "must be an integer in [0, 6]")
             if self.contact_iterations < 1:
                 bad("contact_iterations", "must be >= 1")
             if not (self.drag >= 0.0 and math.isfinite(self.drag)):
