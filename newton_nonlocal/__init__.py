@@ -18,7 +18,7 @@ from .authoring import (
     pin_particles,
 )
 from .materials import CLOTH, RUBBER, WATER, ElasticMaterial, FluidMaterial
-from .solvers import SolverNonlocalSPH, SolverProjectivePeridynamics
+from .solvers import EmbeddedMesh, SolverNonlocalSPH, SolverProjectivePeridynamics
 
 __version__ = "0.1.0"
 
@@ -27,6 +27,7 @@ __all__ = [
     "RUBBER",
     "WATER",
     "ElasticMaterial",
+    "EmbeddedMesh",
     "FluidMaterial",
     "SolverNonlocalSPH",
     "SolverProjectivePeridynamics",

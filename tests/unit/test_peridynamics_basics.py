@@ -219,3 +219,26 @@ def test_memory_per_particle_is_within_budget():
     s = nn.SolverProjectivePeridynamics(m)
     mem = s.memory_bytes()
     assert mem["per_particle"] < 2048, mem
+
+
+# ------------------------------------------------------------------------------------------- embedded mesh
+def test_embedded_mesh_follows_rigid_motion_and_homogeneous_strain():
+    """Vertices of an embedded mesh (the box's corners and face centres, inside and just outside the particles)
+    follow a rigid rotation + translation and a homogeneous stretch exactly (to float32 round-off)."""
+    b = _box(n=5)
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    X = m.particle_q.numpy().astype(np.float64)
+    lo, hi = X.min(0) - 0.005, X.max(0) + 0.005
+    verts = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+                     + [0.5 * (lo + hi)])
+    mesh = nn.EmbeddedMesh(s, verts, [[0, 1, 2]], particle=0)
+    c = X.mean(0)
+    ang = 0.5
+    R = np.array([[np.cos(ang), -np.sin(ang), 0], [np.sin(ang), np.cos(ang), 0], [0, 0, 1]])
+    S = np.diag([1.1, 0.95, 1.0])
+    for A, t in [(R, np.array([0.3, -0.1, 0.2])), (S, np.zeros(3)), (R @ S, np.array([0.0, 0.0, 0.1]))]:
+        st = m.state()
+        st.particle_q.assign(((X - c) @ A.T + c + t).astype(np.float32))
+        out = mesh.update(st).numpy()
+        np.testing.assert_allclose(out, (verts - c) @ A.T + c + t, atol=2e-5)

@@ -909,3 +909,77 @@ def aa_update(
     for a in range(m):
         g = g - gamma[a] * dG[a, i]
     y_buf[nx, i] = g
+
+
+# ----------------------------------------------------------------------------- embedded render meshes
+
+
+@wp.kernel
+def embed_vertices(
+    grid: wp.uint64,
+    rest: wp.array[wp.vec3],
+    body: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    verts: wp.array[wp.vec3],
+    body_id: int,
+    radius: float,
+    k_max: int,
+    nbr: wp.array2d[wp.int32],
+    wgt: wp.array2d[float],
+):
+    """For every rest vertex, up to ``k_max`` particles of body ``body_id`` within ``radius`` [m] and the weights
+    ``(1 - d / radius)^2`` (normalised); a vertex with none gets its nearest particle in the query (weight 1)."""
+    v = wp.tid()
+    p = verts[v]
+    q = wp.hash_grid_query(grid, p, radius, -1)
+    j = int(0)
+    n = int(0)
+    best = int(-1)
+    best_d = float(1.0e30)
+    total = float(0.0)
+    while wp.hash_grid_query_next(q, j):
+        if active[j] == 0 or body[j] != body_id:
+            continue
+        d = wp.length(rest[j] - p)
+        if d < best_d:
+            best_d = d
+            best = j
+        if d < radius and n < k_max:
+            w = (1.0 - d / radius) * (1.0 - d / radius)
+            nbr[v, n] = j
+            wgt[v, n] = w
+            total += w
+            n += 1
+    if n == 0 and best >= 0:
+        nbr[v, 0] = best
+        wgt[v, 0] = 1.0
+        n = 1
+        total = 1.0
+    for a in range(n, k_max):
+        nbr[v, a] = -1
+        wgt[v, a] = 0.0
+    for a in range(n):
+        wgt[v, a] = wgt[v, a] / wp.max(total, 1.0e-30)
+
+
+@wp.kernel
+def deform_vertices(
+    x: wp.array[wp.vec3],
+    rest: wp.array[wp.vec3],
+    F: wp.array[wp.mat33],
+    verts0: wp.array[wp.vec3],
+    nbr: wp.array2d[wp.int32],
+    wgt: wp.array2d[float],
+    k_max: int,
+    out: wp.array[wp.vec3],
+):
+    """``v = sum_k w_k (x_k + F_k (v0 - X_k))``: each particle carries its neighbourhood's deformation gradient."""
+    v = wp.tid()
+    p0 = verts0[v]
+    acc = wp.vec3(0.0)
+    for a in range(k_max):
+        j = nbr[v, a]
+        if j < 0:
+            break
+        acc += wgt[v, a] * (x[j] + F[j] * (p0 - rest[j]))
+    out[v] = acc

@@ -645,6 +645,12 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                   outputs=[self._out], device=dev)
         return self._out.numpy()
 
+    def deformation_gradients(self, state) -> wp.array:
+        """``(n,)`` ``wp.mat33`` nonlocal deformation gradients of ``state.particle_q`` (after inversion recovery);
+        overwrites the last step's iteration buffers (call outside the hot loop)."""
+        self._evaluate(state.particle_q, self._last_h or 1.0)
+        return self.pipeline.get("elasticity").F
+
     def last_step_residual(self) -> float:
         """Norm [N] of the nonlinear residual of eq. 116 at the final iterate of the last substep (the system
         with the local-step targets of that iterate). Zero means the implicit step was solved exactly."""
