@@ -64,3 +64,11 @@ def pair_weight_np(r: np.ndarray, h: float, dim: int) -> np.ndarray:
     s = 40.0 / (7.0 * math.pi * h * h) if dim == 2 else 8.0 / (math.pi * h**3)
     d = np.where(q <= 0.5, (18.0 * q**2 - 12.0 * q) / h, -6.0 * np.clip(1.0 - q, 0.0, None) ** 2 / h)
     return -np.asarray(r, dtype=np.float64) * s * np.where(q < 1.0, d, 0.0)
+
+
+@wp.kernel
+def speed_max(v: wp.array[wp.vec3], active: wp.array[wp.int32], out: wp.array[float]):
+    """``out[0] = max(out[0], |v_i|)`` over active particles [m/s] (the caller zeroes ``out``)."""
+    i = wp.tid()
+    if active[i] != 0:
+        wp.atomic_max(out, 0, wp.length(v[i]))

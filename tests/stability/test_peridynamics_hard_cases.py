@@ -72,16 +72,14 @@ def _energy(model, solver, st):
     return 0.5 * np.sum(mass * np.sum(v * v, 1)) + np.sum(mass * 9.81 * z) + solver.elastic_energy(st)
 
 
-def _impact(record_energy):
+def _impact(record_energy, solver="cg"):
     mat = nn.ElasticMaterial(youngs_modulus=1.0e8, poisson_ratio=0.3, density=1000.0, damping=1.0e-3)
     b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
     nn.add_elastic_box(b, lower=(0, 0, 0.05), upper=(4 * DX, 4 * DX, 0.05 + 4 * DX), spacing=DX, material=mat,
                        velocity=(0.0, 0.0, -5.0))
     b.add_ground_plane()
     m = b.finalize("cpu")
-    # the exact global solve: one Jacobi sweep per iteration cannot carry a 100 MPa block's stiffness across it
-    # within a 1/30 s step (see docs/peridynamics.md)
-    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver="cg", iterations=5))
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver=solver, iterations=5))
     st = m.state()
     e0 = _energy(m, s, st)
     es, zmin = [], []
@@ -99,14 +97,20 @@ def test_stiff_fast_impact_at_dt_1_30_is_stable():
     assert min(zmin) > 0.25 * DX
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured: the elastic energy peaks at ~6500x the initial total energy in the impact step and the block can "
-    "stay crushed (total energy 3355 J vs 6.85 J at the end of 1.5 s). Every particle's "
-    "own path crosses the ground in that step, so every particle gets a contact target on the surface and the "
-    "block is flattened before its stiffness lifts it off again. Fix: velocity-CFL substeps (as the SPH solver "
-    "has) or a per-body time of impact."))
-def test_stiff_fast_impact_keeps_energy_bounded():
-    m, s, st, e0, es, zmin = _impact(True)
+@pytest.mark.parametrize("solver", [
+    "cg",
+    pytest.param("jacobi_chebyshev", marks=pytest.mark.xfail(strict=True, reason=(
+        "measured: with 5 Jacobi-Chebyshev sweeps the 100 MPa block's contact layer is still flattened in the "
+        "impact substep (elastic energy peak 18050 J vs 6.85 J initial): a sweep moves information one bond per "
+        "sweep and the block's stiffness is 3e5 x its inertia term at this step; use solver='cg' (or many more "
+        "iterations) for stiff impacts"))),
+])
+def test_stiff_fast_impact_keeps_energy_bounded(solver):
+    """... and the total energy (kinetic + gravity + elastic) never exceeds its initial value: the substeps are
+    shortened so that no particle moves more than a spacing per substep (Config.max_displacement). Without
+    that (one substep per 1/30 s) every particle's own path crossed the ground in the impact step and the
+    elastic energy peaked at ~6500x the initial total energy (measured)."""
+    m, s, st, e0, es, zmin = _impact(True, solver)
     assert max(es) <= 1.01 * e0 and es[-1] < e0
 
 

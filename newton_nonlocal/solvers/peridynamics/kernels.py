@@ -27,7 +27,7 @@ import warp as wp
 from ...core.boundary import ShapeSet, shape_query, sweep_shape
 
 # stats slots
-ST_NAN, ST_INVERTED, ST_ITER, ST_CONTACTS, ST_UPDATE = 0, 1, 2, 3, 4
+ST_NAN, ST_INVERTED, ST_ITER, ST_CONTACTS, ST_UPDATE, ST_SUBSTEPS = 0, 1, 2, 3, 4, 5
 # iteration scalars: 0 iteration k, 1 omega, 2 max update of the last iteration [m]
 SC_K, SC_OMEGA, SC_UPDATE = 0, 1, 2
 
@@ -153,7 +153,7 @@ def predict(
     attach_offset: wp.array[wp.vec3],
     body_q: wp.array[wp.transform],
     use_attach: int,
-    h: float,
+    timer: wp.array[float],
     x_n: wp.array[wp.vec3],
     y_star: wp.array[wp.vec3],
     y0: wp.array[wp.vec3],
@@ -162,6 +162,7 @@ def predict(
     static equilibrium is a fixed point of the step at any iteration count. Kinematic particles (mass 0) move
     with their velocity; attached ones follow their body (``body_q`` of the step's input state)."""
     i = wp.tid()
+    h = timer[1]
     xi = x[i]
     x_n[i] = xi
     if active[i] == 0:
@@ -209,7 +210,7 @@ def local_step(
     damp: wp.array[float],
     shapes: ShapeSet,
     eps: float,
-    h: float,
+    timer: wp.array[float],
     contact_weight: float,
     F_out: wp.array[wp.mat33],
     G_out: wp.array[wp.mat33],
@@ -230,6 +231,7 @@ def local_step(
     rods (full-rank ``K``); shells have no thickness direction to invert.
     """
     i = wp.tid()
+    h = timer[1]
     if active[i] == 0:
         return
     c = int(scal[SC_K]) % 3
@@ -344,7 +346,7 @@ def jacobi_step(
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
-    h: float,
+    timer: wp.array[float],
     gamma: float,
     stats: wp.array[float],
 ):
@@ -353,6 +355,7 @@ def jacobi_step(
     ``y_next = omega (gamma (y_hat - y_k) + y_k - y_prev) + y_prev``; contacts enter as the constraints of the
     local step."""
     i = wp.tid()
+    h = timer[1]
     k = int(scal[SC_K])
     c = k % 3
     p = (k + 2) % 3
@@ -493,7 +496,7 @@ def finalize(
     world: wp.array[wp.int32],
     shapes: ShapeSet,
     eps: float,
-    h: float,
+    timer: wp.array[float],
     drag: float,
     body: wp.array[wp.int32],
     x_out: wp.array[wp.vec3],
@@ -504,6 +507,7 @@ def finalize(
     """Swept collision of the step's path (no tunnelling), Coulomb friction against solids and the velocity
     update ``v = (y - x_n) / (h (1 + h drag))`` (``drag`` [1/s]: optional mass-proportional damping)."""
     i = wp.tid()
+    h = timer[1]
     if active[i] == 0:
         return
     c = int(scal[SC_K]) % 3
@@ -557,7 +561,7 @@ def global_rhs(
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
-    h: float,
+    timer: wp.array[float],
     b_out: wp.array[float],
     x_out: wp.array[float],
     diag_inv: wp.array[float],
@@ -567,6 +571,7 @@ def global_rhs(
     into the momentum). Fixed (kinematic, inactive) particles are eliminated: their rows are identities with a
     zero right-hand side, so the matrix stays symmetric."""
     i = wp.tid()
+    h = timer[1]
     c = int(scal[SC_K]) % 3
     yi = y_buf[c, i]
     fixed = active[i] == 0 or inv_mass[i] == 0.0
@@ -604,7 +609,7 @@ def global_matvec(
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
-    h: float,
+    timer: wp.array[float],
     x: wp.array[float],
     y: wp.array[float],
     z: wp.array[float],
@@ -613,6 +618,7 @@ def global_matvec(
 ):
     """``z = alpha A x + beta y`` for the global-step matrix on flat ``3n`` vectors."""
     i = wp.tid()
+    h = timer[1]
     xi3 = wp.vec3(x[3 * i], x[3 * i + 1], x[3 * i + 2])
     ax = wp.vec3(0.0)
     if active[i] == 0 or inv_mass[i] == 0.0:
@@ -668,12 +674,13 @@ def residual_and_energy(
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
-    h: float,
+    timer: wp.array[float],
     out: wp.array[float],
 ):
     """``out[0] += |r_i|^2`` of the nonlinear system (global step with the targets of the current iterate, which
     the caller has refreshed with a local step), ``out[1] +=`` the elastic energy (eq. 112 + corrections) [J]."""
     i = wp.tid()
+    h = timer[1]
     if active[i] == 0:
         return
     c = int(scal[SC_K]) % 3
@@ -716,7 +723,7 @@ def momentum_error(
     active: wp.array[wp.int32],
     body: wp.array[wp.int32],
     body_free: wp.array[wp.int32],
-    h: float,
+    timer: wp.array[float],
     body_sum: wp.array[wp.vec3],
     body_touch: wp.array[wp.int32],
 ):
@@ -727,6 +734,7 @@ def momentum_error(
     contact passes) are flagged in ``body_touch`` and left alone: their momentum change is the contact's, which
     a truncated iteration does not resolve either."""
     i = wp.tid()
+    h = timer[1]
     if active[i] == 0:
         return
     b = body[i]
@@ -983,3 +991,57 @@ def deform_vertices(
             break
         acc += wgt[v, a] * (x[j] + F[j] * (p0 - rest[j]))
     out[v] = acc
+
+
+
+# ----------------------------------------------------------------------------- adaptive substeps
+# timer: 0 remaining frame time, 1 substep h, 2 frame dt, 3 substeps taken
+
+
+@wp.kernel
+def init_step(dt: float, timer: wp.array[float], vmax: wp.array[float]):
+    timer[0] = dt
+    timer[1] = 0.0
+    timer[2] = dt
+    timer[3] = 0.0
+    vmax[0] = 0.0
+
+
+@wp.kernel
+def choose_substep(vmax: wp.array[float], g_mag: float, max_disp: float, min_substeps: int, max_substeps: int,
+                   timer: wp.array[float]):
+    """``h = min(remaining, dt / min_substeps, max_disp / (|v|max + g h))``, and at least ``remaining / (substeps
+    left)`` so that a step never takes more than ``max_substeps`` (``max_disp`` [m]; 0: no speed limit)."""
+    rem = timer[0]
+    dt = timer[2]
+    h = wp.min(rem, dt / float(min_substeps))
+    if max_disp > 0.0:
+        v = vmax[0] + g_mag * h
+        if v * h > max_disp:
+            # solve v0 h + g h^2 = max_disp for h
+            v0 = vmax[0]
+            hh = max_disp / wp.max(v0, 1.0e-12)
+            if g_mag > 0.0:
+                hh = (-v0 + wp.sqrt(v0 * v0 + 4.0 * g_mag * max_disp)) / (2.0 * g_mag)
+            h = wp.min(h, hh)
+    left = float(max_substeps) - timer[3]
+    if left >= 1.0:
+        h = wp.max(h, rem / left)
+    else:
+        h = rem
+    # avoid a sliver at the end of the frame
+    if rem - h < 0.01 * h:
+        h = rem
+    timer[1] = h
+    vmax[0] = 0.0
+
+
+@wp.kernel
+def finish_substep(timer: wp.array[float], stats: wp.array[float], flag: wp.array[wp.int32]):
+    timer[0] = timer[0] - timer[1]
+    timer[3] = timer[3] + 1.0
+    stats[ST_SUBSTEPS] = timer[3]
+    if timer[0] > 1.0e-12 * timer[2]:
+        flag[0] = 1
+    else:
+        flag[0] = 0

@@ -15,6 +15,7 @@ from newton.solvers.experimental.coupled import CouplingInterface
 
 from ...core.boundary import build_shape_set
 from ...core.effects import Effect, Pipeline
+from ...core.kernels import speed_max
 from ...core.pcg import PCG
 from . import kernels
 from .calibration import KIND_ROD, KIND_SHELL, KIND_SOLID, calibrate, prototype_offsets
@@ -36,7 +37,7 @@ class _Predict(Effect):
             kernels.predict,
             dim=s._n,
             inputs=[ctx.x, ctx.v, ctx.f, s.model.particle_inv_mass, s._world, s.model.gravity, s._active,
-                    s._attach_body, s._attach_offset, ctx.body_q, int(s._has_attach), ctx.h],
+                    s._attach_body, s._attach_offset, ctx.body_q, int(s._has_attach), s._timer],
             outputs=[s._x_n, s._y_star, s._y0],
             device=s.device,
         )
@@ -65,7 +66,6 @@ class _Elasticity(Effect):
             self.diag_inv = wp.ones(3 * n, dtype=float, device=dev)
             self.cg = PCG(3 * n, dev, self._matvec, self.diag_inv, 0.0, cfg.cg_max_iterations,
                           launch=solver.pipeline.launcher(self.name), rtol=cfg.cg_tolerance, btol=1.0e-6)
-        self._h = 0.0
         self.aa_depth = int(cfg.anderson_depth)
         if self.aa_depth:
             self.f_prev = wp.zeros(n, dtype=wp.vec3, device=dev)
@@ -92,7 +92,7 @@ class _Elasticity(Effect):
         s = self.solver
         self.launch(kernels.global_matvec, dim=s._n,
                     inputs=[s._bond_start, s._bond_j, s._bond_xi, s._vol, s._coef, s._damp, self.c_weight,
-                            s.model.particle_mass, s.model.particle_inv_mass, s._active, self._h, x, y, z,
+                            s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer, x, y, z,
                             float(alpha), float(beta)],
                     device=s.device)
 
@@ -102,7 +102,7 @@ class _Elasticity(Effect):
                     inputs=[self.y_buf, self.scal, s._bond_start, s._bond_j, s._bond_xi, s._vol, s._kinv, s._kind,
                             s._coef, s._active, s.config.inversion_floor, s._x_n, s.model.particle_mass,
                             s.model.particle_inv_mass, s._collide, s._radius, s._world, s._damp, s._shapes, s._eps,
-                            self._h, s.config.contact_weight],
+                            s._timer, s.config.contact_weight],
                     outputs=[self.F, self.G, self.c_target, self.c_weight, s._stats], device=s.device)
 
     def _iterate(self, ctx):
@@ -114,13 +114,13 @@ class _Elasticity(Effect):
             self.launch(kernels.jacobi_step, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._x_n, s._y_star, s._bond_start, s._bond_j, s._bond_xi,
                                 s._vol, s._coef, s._damp, self.F, self.G, self.c_target, self.c_weight,
-                                s.model.particle_mass, s.model.particle_inv_mass, s._active, ctx.h, s._gamma,
+                                s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer, s._gamma,
                                 s._stats], device=dev)
         else:
             self.launch(kernels.global_rhs, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._x_n, s._y_star, s._bond_start, s._bond_j, s._bond_xi,
                                 s._vol, s._coef, s._damp, self.F, self.G, self.c_target, self.c_weight,
-                                s.model.particle_mass, s.model.particle_inv_mass, s._active, ctx.h],
+                                s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer],
                         outputs=[self.b, self.xf, self.diag_inv], device=dev)
             self.cg.solve(self.b, self.xf)
             self.launch(kernels.unflatten_to_next, dim=s._n,
@@ -134,7 +134,6 @@ class _Elasticity(Effect):
 
     def apply(self, ctx):
         s = self.solver
-        self._h = ctx.h
         self.launch(kernels.start_iterations, dim=s._n, inputs=[s._y0, self.scal, self.y_buf], device=s.device)
         self.flag.fill_(1)
         wp.capture_while(self.flag, self._iterate, ctx=ctx)
@@ -142,7 +141,7 @@ class _Elasticity(Effect):
             s._body_sum.zero_()
             self.launch(kernels.momentum_error, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._y_star, self.c_target, self.c_weight,
-                                s.model.particle_mass, s._active, s._body, s._body_free, ctx.h],
+                                s.model.particle_mass, s._active, s._body, s._body_free, s._timer],
                         outputs=[s._body_sum, s._body_touch], device=s.device)
             self.launch(kernels.momentum_fix, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._active, s._body, s._body_free, s._body_mass, s._body_sum,
@@ -190,7 +189,7 @@ class _Finalize(Effect):
         e = s.pipeline.get("elasticity")
         self.launch(kernels.finalize, dim=s._n,
                     inputs=[e.y_buf, e.scal, s._x_n, s._y_star, s._active, s._collide, s.model.particle_inv_mass,
-                            s._radius, s._fric, s._world, s._shapes, s._eps, ctx.h, s.config.drag, s._body],
+                            s._radius, s._fric, s._world, s._shapes, s._eps, s._timer, s.config.drag, s._body],
                     outputs=[ctx.x, ctx.v, s._stats, s._body_touch], device=s.device)
 
 
@@ -218,7 +217,6 @@ class _Ctx:
     v: wp.array
     f: wp.array
     body_q: wp.array
-    h: float
 
 
 class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
@@ -266,7 +264,13 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         """Accuracy knob: stop the iterations when no particle moved more than ``tolerance`` spacings in the
         last sweep (0: always run ``iterations``)."""
         substeps: int = 1
-        """Accuracy knob: substeps per :meth:`step` (the thesis runs dt = 1/30 s in one)."""
+        """Accuracy knob: the least number of substeps per :meth:`step` (the thesis runs dt = 1/30 s in one)."""
+        max_displacement: float = 1.0
+        """Accuracy knob: substeps are shortened (on the device) so that no particle moves more than this many
+        spacings per substep (0: off). Fast impacts then meet contacts a layer at a time instead of every
+        particle's own path crossing the solid in one substep."""
+        max_substeps: int = 64
+        """Cap on substeps per :meth:`step`; at the cap the remaining time is split evenly (reported)."""
         horizon_ratio: float = 2.1
         """Accuracy knob (set-up): bond horizon in spacings (2.1: 32 bonds per interior solid particle)."""
         chebyshev_rho: float = 0.95
@@ -323,6 +327,10 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                 bad("tolerance", "must be >= 0 spacings")
             if not (isinstance(self.substeps, int) and self.substeps >= 1):
                 bad("substeps", "must be an integer >= 1")
+            if not (self.max_displacement >= 0.0 and math.isfinite(self.max_displacement)):
+                bad("max_displacement", "must be >= 0 spacings")
+            if not (isinstance(self.max_substeps, int) and self.max_substeps >= self.substeps):
+                bad("max_substeps", "must be an integer >= substeps")
             if not (1.0 < self.horizon_ratio <= 4.0):
                 bad("horizon_ratio", "must be in (1, 4] spacings")
             if not (0.0 < self.chebyshev_rho < 1.0):
@@ -557,6 +565,11 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self._y_star = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._y0 = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._stats = wp.zeros(8, dtype=float, device=dev)
+        self._timer = wp.zeros(4, dtype=float, device=dev)
+        self._vmax = wp.zeros(1, dtype=float, device=dev)
+        self._continue = wp.zeros(1, dtype=wp.int32, device=dev)
+        g = model.gravity.numpy()
+        self._g_mag = float(np.max(np.linalg.norm(g, axis=1))) if len(g) else 0.0
         self._out = wp.zeros(2, dtype=float, device=dev)
         self._last_h = None
 
@@ -604,12 +617,26 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                 wp.copy(state_out.body_qd, state_in.body_qd)
         self._bind_bodies(state_in.body_q, state_in.body_qd)
         self._stats.zero_()
-        h = float(dt) / self.config.substeps
-        self._last_h = h
+        self._last_h = float(dt) / self.config.substeps
         body_q = state_in.body_q if self.model.body_count else self._shapes.body_q
-        ctx = _Ctx(state_out.particle_q, state_out.particle_qd, state_in.particle_f, body_q, h)
-        for _ in range(self.config.substeps):
-            self.pipeline.run(ctx)
+        ctx = _Ctx(state_out.particle_q, state_out.particle_qd, state_in.particle_f, body_q)
+        dev = self.device
+        pl = self.pipeline
+        pl.launch("step", kernels.init_step, dim=1, inputs=[float(dt), self._timer, self._vmax], device=dev)
+        self._continue.fill_(1)
+        wp.capture_while(self._continue, self._substep, ctx=ctx)
+
+    def _substep(self, ctx):
+        cfg = self.config
+        dev = self.device
+        pl = self.pipeline
+        pl.launch("step", speed_max, dim=self._n, inputs=[ctx.v, self._active, self._vmax], device=dev)
+        pl.launch("step", kernels.choose_substep, dim=1,
+                  inputs=[self._vmax, self._g_mag, cfg.max_displacement * self.spacing_min, cfg.substeps,
+                          cfg.max_substeps, self._timer], device=dev)
+        pl.run(ctx)
+        pl.launch("step", kernels.finish_substep, dim=1, inputs=[self._timer, self._stats, self._continue],
+                  device=dev)
 
     # ------------------------------------------------------------------ diagnostics
     def stats(self) -> dict:
@@ -617,7 +644,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
 
         Keys: ``iterations`` (total over substeps), ``last_update`` (largest particle move of the last sweep,
         in spacings), ``inverted`` (particle-iterations that met a reflected neighbourhood and were recovered),
-        ``nan`` (non-finite positions met), ``contacts`` (body-body contact pairs).
+        ``nan`` (non-finite positions met), ``contacts`` (body-body contact pairs), ``substeps``.
         """
         st = self._stats.numpy()
         return {
@@ -626,13 +653,14 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
             "inverted": int(st[kernels.ST_INVERTED]),
             "nan": int(st[kernels.ST_NAN]),
             "contacts": int(st[kernels.ST_CONTACTS]),
+            "substeps": int(st[kernels.ST_SUBSTEPS]),
         }
 
     def _evaluate(self, y: wp.array | None, h: float):
         """Local step at ``y`` (or at the last step's final iterate) and the residual/energy sums."""
         e = self.pipeline.get("elasticity")
         dev = self.device
-        e._h = h
+        self._timer[1:2].fill_(float(h))
         if y is not None:
             e.scal.zero_()
             wp.copy(e.y_buf[0], y)
@@ -641,7 +669,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         wp.launch(kernels.residual_and_energy, dim=self._n,
                   inputs=[e.y_buf, e.scal, self._x_n, self._y_star, self._bond_start, self._bond_j, self._bond_xi,
                           self._vol, self._coef, self._damp, e.F, e.G, e.c_target, e.c_weight,
-                          self.model.particle_mass, self.model.particle_inv_mass, self._active, h],
+                          self.model.particle_mass, self.model.particle_inv_mass, self._active, self._timer],
                   outputs=[self._out], device=dev)
         return self._out.numpy()
 

@@ -27,7 +27,7 @@ printed eq. (83) has the opposite sign of ``n_ij``.
 import warp as wp
 
 from ...core.boundary import ShapeSet, shape_query, sweep_shape, table_lookup
-from ...core.kernels import cubic_kernel_derivative, pair_weight
+from ...core.kernels import cubic_kernel_derivative, pair_weight, speed_max  # noqa: F401 (speed_max: used by the solver)
 
 
 AIR_DIRICHLET = wp.constant(4.0)
@@ -58,13 +58,6 @@ def init_frame(dt: float, timer: wp.array[float], counters: wp.array[wp.int32]):
     timer[1] = 0.0
     timer[2] = dt
     counters[0] = 0
-
-
-@wp.kernel
-def speed_max(v: wp.array[wp.vec3], active: wp.array[wp.int32], out: wp.array[float]):
-    i = wp.tid()
-    if active[i] != 0:
-        wp.atomic_max(out, 0, wp.length(v[i]))
 
 
 @wp.kernel
