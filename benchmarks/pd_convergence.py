@@ -12,7 +12,7 @@ step's wall time. The step is repeated from the same state for each iteration co
 Part 2 - accuracy vs cost: the tip deflection after 0.25 s (15 steps of 1/60 s) against a reference (cg +
 Anderson(5), 200 iterations per step, 4 substeps), while sweeping the iteration count (jacobi_chebyshev, cg) and
 the substeps (jacobi_chebyshev, 10 iterations). Error = |v - v_ref| / |v_ref|; cost = wall time per simulated
-second.
+second. Adaptive substeps are off (``max_displacement=0``) so that every run takes exactly the substeps asked.
 
     python3 benchmarks/pd_convergence.py            # ~5 min on the 2-core dev machine
     python3 benchmarks/pd_convergence.py --quick
@@ -46,7 +46,8 @@ def make(solver: str, iterations: int, anderson: int = 0, substeps: int = 1):
     c = cantilever(b=10.0)
     model = c.builder.finalize("cpu")
     cfg = nn.SolverProjectivePeridynamics.Config(solver=solver, iterations=iterations, anderson_depth=anderson,
-                                                 substeps=substeps, chebyshev_rho=0.99, cg_tolerance=1e-5)
+                                                 substeps=substeps, chebyshev_rho=0.99, cg_tolerance=1e-5,
+                                                 max_displacement=0.0)  # substeps are a knob here, not adaptive
     return c, model, nn.SolverProjectivePeridynamics(model, cfg)
 
 
