@@ -105,6 +105,18 @@ class Cantilever:
     def __init__(self, **kw):
         self.__dict__.update(kw)
 
+    def mode1_velocity(self, q: np.ndarray, amplitude: float) -> np.ndarray:
+        """``(N, 3)`` velocities [m/s] along +z in the shape of the first clamped-free bending mode (Euler-Bernoulli),
+        ``amplitude`` at the tip; zero in the clamp."""
+        k1 = 1.8751
+        s = np.clip(q[:, 0] / self.L, 0.0, None)
+        phi = (np.cosh(k1 * s) - np.cos(k1 * s)) - (np.cosh(k1) + np.cos(k1)) / (np.sinh(k1) + np.sin(k1)) * (
+            np.sinh(k1 * s) - np.sin(k1 * s))
+        phi[q[:, 0] < 0.0] = 0.0
+        v = np.zeros_like(q)
+        v[:, 2] = amplitude * phi / np.max(np.abs(phi))
+        return v
+
     def tip_deflection(self, q: np.ndarray) -> tuple[float, float]:
         """(v/L, u/L): downward deflection and shortening of the tip cross-section's centre from positions ``q``."""
         x = q[self.tip]
@@ -114,7 +126,7 @@ class Cantilever:
 
 def cantilever(*, b: float = 1.0, cells_across: int = 4, length: float = 0.2, thickness: float = 0.01,
                density: float = 1000.0, poisson_ratio: float = 0.25, clamp_layers: int = 3, gravity: bool = True,
-               damping: float = 0.0) -> Cantilever:
+               damping: float = 0.0, deviatoric_fraction: float = 2.0 / 3.0) -> Cantilever:
     """Card 10: a beam of length ``length`` and square section ``thickness`` along +x from a clamp at x = 0 (the
     ``clamp_layers`` cross-sections at x < 0 are pinned), loaded by its own weight, with the modulus chosen so
     that ``b = q L^3 / (E I)`` (b = 1: linear regime, b = 10: large deflection)."""
@@ -124,7 +136,7 @@ def cantilever(*, b: float = 1.0, cells_across: int = 4, length: float = 0.2, th
     E = q * L**3 / (b * I)
     dx = t / cells_across
     mat = ElasticMaterial(youngs_modulus=E, poisson_ratio=poisson_ratio, density=density, damping=damping,
-                          name=f"cantilever b={b:g}")
+                          deviatoric_fraction=deviatoric_fraction, name=f"cantilever b={b:g}")
     bld = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 if gravity else 0.0))
     r = add_elastic_box(bld, lower=(-clamp_layers * dx, 0.0, 0.0), upper=(L, t, t), spacing=dx, material=mat)
     q0 = np.asarray(bld.particle_q, dtype=np.float64)

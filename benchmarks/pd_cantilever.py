@@ -1,0 +1,124 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Card 10 (cantilever) with SolverProjectivePeridynamics: first bending frequency and static sag.
+
+Beam: ``scenes.cantilever`` (L = 0.2 m, 0.01 m square section, 40 x 4 x 4 particles + 3 clamped layers).
+
+- ``frequency``: no gravity, initial velocity in the shape of the first Euler-Bernoulli mode (1 cm/s at the
+  tip), undamped; steps at the acoustic CFL ``--cfl`` (dt = cfl dx / sqrt(E / rho)) with ``cg`` and
+  ``--iterations`` local/global iterations; the period from the first two zero crossings of the tip
+  (T = 2 (t2 - t1)), reported as f / f1 with f1 = 1.8751^2 / (2 pi) sqrt(EI / (rho A L^4)). One run per
+  ``--betas`` value of ``deviatoric_fraction``.
+- ``static`` (``--static``): self weight, dynamic relaxation at the acoustic CFL with 2 Jacobi-Chebyshev
+  iterations per step and critical drag for the first mode (``Config.drag = 2 omega1``) for ``--periods``
+  first-mode periods; tip v/L against the elastica (card table). Reports the tip over time so that a run that
+  has not converged shows it.
+
+    python3 benchmarks/pd_cantilever.py                 # frequencies for beta 0, 1/3, 2/3 (~15 min here)
+    python3 benchmarks/pd_cantilever.py --static        # + static sag for the same betas (~5 min each)
+
+Writes <out>/pd_cantilever.{csv,json}; with --docs a copy of the CSV in docs/data/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import REPO_ROOT, machine_info, print_table, write_csv, write_json  # noqa: E402
+
+import warp as wp  # noqa: E402
+
+import newton_nonlocal as nn  # noqa: E402
+from newton_nonlocal.scenes import cantilever, elastica_reference  # noqa: E402
+
+
+def frequency(b: float, beta: float, cfl: float, iterations: int) -> dict:
+    c = cantilever(b=b, gravity=False, deviatoric_fraction=beta)
+    m = c.builder.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(
+        solver="cg", iterations=iterations, max_displacement=0.0))
+    q0 = m.particle_q.numpy()
+    st, s1 = m.state(), m.state()
+    st.particle_qd.assign(c.mode1_velocity(q0, 0.01).astype(np.float32))
+    dt = cfl * c.spacing / math.sqrt(c.E / c.material.density)
+    T1 = 2.0 * math.pi / c.omega1
+    t, prev, cross = 0.0, 0.0, []
+    t0 = time.perf_counter()
+    while t < 1.3 * T1 and len(cross) < 2:
+        s.step(st, s1, None, None, dt)
+        st, s1 = s1, st
+        t += dt
+        z = float(st.particle_q.numpy()[c.tip, 2].mean() - 0.5 * c.t)
+        if t > 0.1 * T1 and prev != 0.0 and np.sign(z) != np.sign(prev):
+            cross.append(t - dt * z / (z - prev))
+        prev = z
+    wall = time.perf_counter() - t0
+    ratio = T1 / (2.0 * (cross[1] - cross[0])) if len(cross) == 2 else float("nan")
+    return {"case": "frequency", "b": b, "deviatoric_fraction": beta, "cfl": cfl, "iterations": iterations,
+            "f_over_f1": ratio, "wall_s": wall}
+
+
+def static(b: float, beta: float, periods: float) -> dict:
+    c = cantilever(b=b, deviatoric_fraction=beta)
+    m = c.builder.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(
+        iterations=2, drag=2.0 * c.omega1, max_displacement=0.0))
+    st, s1 = m.state(), m.state()
+    dt = c.spacing / math.sqrt(c.E / c.material.density)
+    n = int(periods * 2.0 * math.pi / c.omega1 / dt)
+    hist = []
+    t0 = time.perf_counter()
+    for k in range(n):
+        s.step(st, s1, None, None, dt)
+        st, s1 = s1, st
+        if k % max(n // 10, 1) == 0 or k == n - 1:
+            hist.append(c.tip_deflection(st.particle_q.numpy())[0])
+    ref = elastica_reference("self_weight").get(b, (float("nan"),))[0]
+    return {"case": "static", "b": b, "deviatoric_fraction": beta, "periods": periods, "v_over_L": hist[-1],
+            "elastica": ref, "v_over_L_history": hist, "still_growing": bool(hist[-1] > hist[-2] * 1.005),
+            "wall_s": time.perf_counter() - t0}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--betas", nargs="+", type=float, default=[0.0, 1.0 / 3.0, 2.0 / 3.0])
+    ap.add_argument("--b", type=float, default=1.0)
+    ap.add_argument("--cfl", type=float, default=1.0)
+    ap.add_argument("--iterations", type=int, default=3)
+    ap.add_argument("--static", action="store_true")
+    ap.add_argument("--periods", type=float, default=2.5)
+    ap.add_argument("--out", default="out/benchmarks")
+    ap.add_argument("--docs", action="store_true")
+    a = ap.parse_args()
+    wp.config.quiet = True
+    rows = []
+    for beta in a.betas:
+        r = frequency(a.b, beta, a.cfl, a.iterations)
+        print(f"frequency beta={beta:.3f}: f/f1 = {r['f_over_f1']:.4f} ({r['wall_s']:.0f} s)", flush=True)
+        rows.append(r)
+        if a.static:
+            r = static(a.b, beta, a.periods)
+            print(f"static beta={beta:.3f}: v/L = {r['v_over_L']:.4f} (elastica {r['elastica']:.4f}), "
+                  f"still growing: {r['still_growing']} ({r['wall_s']:.0f} s)", flush=True)
+            rows.append(r)
+    print_table(rows, [("case", "case", "s"), ("deviatoric_fraction", "beta", ".3f"),
+                       ("f_over_f1", "f/f1", ".4f"), ("v_over_L", "v/L", ".4f"), ("wall_s", "wall s", ".0f")])
+    out = Path(a.out)
+    write_json(out / "pd_cantilever.json", {"machine": machine_info(), "rows": rows})
+    cols = ["case", "b", "deviatoric_fraction", "cfl", "iterations", "f_over_f1", "periods", "v_over_L", "elastica",
+            "still_growing", "wall_s"]
+    write_csv(out / "pd_cantilever.csv", rows, cols)
+    if a.docs:
+        (REPO_ROOT / "docs" / "data").mkdir(parents=True, exist_ok=True)
+        shutil.copy(out / "pd_cantilever.csv", REPO_ROOT / "docs" / "data" / "pd_cantilever.csv")
+
+
+if __name__ == "__main__":
+    main()
