@@ -68,6 +68,9 @@ FULL = {
     "resolution": [15, 25, 40],
     "support_ratio": [2.0, 2.2, 2.6],
     "relative_tolerance": [0.0, 0.1, 0.01],  # 0.1 is the default
+    "density_feedback": [0.0, 0.5, 1.0],  # 1.0 is the default
+    "boundary_clearance": [0.3, 0.5, 0.8],  # 0.5 is the default
+    "max_substeps": [4, 64],  # 64 is the default; 4 caps the CFL substeps of a 1/200 s frame
 }
 # extra points outside the one-knob grid: (series label, overrides of the default point)
 FULL_EXTRA = [
@@ -91,6 +94,9 @@ def _defaults(base_n: int) -> dict:
         "resolution": base_n,
         "support_ratio": c.support_ratio,
         "relative_tolerance": c.relative_tolerance,
+        "density_feedback": c.density_feedback,
+        "boundary_clearance": c.boundary_clearance,
+        "max_substeps": c.max_substeps,
     }
 
 
@@ -181,7 +187,8 @@ def run_hydrostatic(point: dict, dt: float = 1.0e-3) -> dict:
     N = point["resolution"]
     b, info = hydrostatic_tank_2d(W=W_TANK, H=H_TANK, resolution=N)
     m = b.finalize("cpu")
-    solver = nn.SolverNonlocalSPH(m, _config(point, density_feedback=0.0))
+    solver = nn.SolverNonlocalSPH(m, _config({k: v for k, v in point.items() if k != "density_feedback"},
+                                             density_feedback=0.0))
     s0, s1 = m.state(), m.state()
     w0 = time.perf_counter()
     solver.step(s0, s1, None, None, dt)
@@ -243,7 +250,7 @@ COLS = [
 ]
 CSV_COLS = [
     "knob", "value", "is_default", "resolution", "density_tolerance", "max_pressure_iterations", "cfl", "support_ratio",
-    "max_neighbors",
+    "max_neighbors", "relative_tolerance", "density_feedback", "boundary_clearance", "max_substeps",
     "particles", "spacing_m", "frames", "sim_time_s", "front_rms_percent", "front_mean_rel_percent",
     "mean_density_error", "mean_density_error_percent", "max_density_error", "pressure_iterations",
     "iterations_per_substep", "max_iterations_substep", "substeps", "wall_s", "wall_per_sim_s", "cpu_s",
@@ -391,7 +398,7 @@ def main(argv=None) -> int:
 
         # the other knobs at a tolerance tight enough for the one-step solve to iterate at all
         for knob, values in knobs.items():
-            if knob == "density_tolerance":
+            if knob in ("density_tolerance", "density_feedback"):  # the one-step check runs without feedback
                 continue
             for v in values:
                 p = dict(base, density_tolerance=HYDRO_TIGHT_TOL)

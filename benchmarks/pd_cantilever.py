@@ -8,13 +8,14 @@ Beam: ``scenes.cantilever`` (L = 0.2 m, 0.01 m square section, 40 x 4 x 4 partic
   ``--iterations`` local/global iterations; the period from the first two zero crossings of the tip
   (T = 2 (t2 - t1)), reported as f / f1 with f1 = 1.8751^2 / (2 pi) sqrt(EI / (rho A L^4)). One run per
   ``--betas`` value of ``deviatoric_fraction``.
-- ``static`` (``--static``): self weight, dynamic relaxation at the acoustic CFL with 2 Jacobi-Chebyshev
-  iterations per step and critical drag for the first mode (``Config.drag = 2 omega1``) for ``--periods``
+- ``static`` (``--static``): self weight, dynamic relaxation at the acoustic CFL with the same solver as the
+  frequency runs (``cg``, ``--iterations``; they give the right dynamics, truncated Jacobi sweeps do not, see
+  docs/peridynamics.md) and critical drag for the first mode (``Config.drag = 2 omega1``) for ``--periods``
   first-mode periods; tip v/L against the elastica (card table). Reports the tip over time so that a run that
   has not converged shows it.
 
     python3 benchmarks/pd_cantilever.py                 # frequencies for beta 0, 1/3, 2/3 (~15 min here)
-    python3 benchmarks/pd_cantilever.py --static        # + static sag for the same betas (~5 min each)
+    python3 benchmarks/pd_cantilever.py --static        # + static sag for the same betas (~10 min each)
 
 Writes <out>/pd_cantilever.{csv,json}; with --docs a copy of the CSV in docs/data/.
 """
@@ -65,11 +66,11 @@ def frequency(b: float, beta: float, cfl: float, iterations: int) -> dict:
             "f_over_f1": ratio, "wall_s": wall}
 
 
-def static(b: float, beta: float, periods: float) -> dict:
+def static(b: float, beta: float, periods: float, iterations: int) -> dict:
     c = cantilever(b=b, deviatoric_fraction=beta)
     m = c.builder.finalize("cpu")
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(
-        iterations=2, drag=2.0 * c.omega1, max_displacement=0.0))
+        solver="cg", iterations=iterations, drag=2.0 * c.omega1, max_displacement=0.0))
     st, s1 = m.state(), m.state()
     dt = c.spacing / math.sqrt(c.E / c.material.density)
     n = int(periods * 2.0 * math.pi / c.omega1 / dt)
@@ -104,7 +105,7 @@ def main():
         print(f"frequency beta={beta:.3f}: f/f1 = {r['f_over_f1']:.4f} ({r['wall_s']:.0f} s)", flush=True)
         rows.append(r)
         if a.static:
-            r = static(a.b, beta, a.periods)
+            r = static(a.b, beta, a.periods, a.iterations)
             print(f"static beta={beta:.3f}: v/L = {r['v_over_L']:.4f} (elastica {r['elastica']:.4f}), "
                   f"still growing: {r['still_growing']} ({r['wall_s']:.0f} s)", flush=True)
             rows.append(r)

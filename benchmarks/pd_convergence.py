@@ -10,9 +10,11 @@ cg_chebyshev, cg + Anderson(5)): the norm of the nonlinear residual of eq. 116 a
 step's wall time. The step is repeated from the same state for each iteration count.
 
 Part 2 - accuracy vs cost: the tip deflection after 0.25 s (15 steps of 1/60 s) against a reference (cg +
-Anderson(5), 200 iterations per step, 4 substeps), while sweeping the iteration count (jacobi_chebyshev, cg) and
-the substeps (jacobi_chebyshev, 10 iterations). Error = |v - v_ref| / |v_ref|; cost = wall time per simulated
-second. Adaptive substeps are off (``max_displacement=0``) so that every run takes exactly the substeps asked.
+Anderson(5), 200 iterations per step, 4 substeps, default horizon), one knob at a time: iterations
+(jacobi_chebyshev, cg), substeps, tolerance (200-iteration cap), chebyshev_rho (jacobi_chebyshev), anderson_depth
+and horizon_ratio (cg, 10 iterations; a different horizon is also a different discrete model, so its error
+includes the model change). Error = |v - v_ref| / |v_ref|; cost = wall time per simulated second. Not swept
+here: max_displacement (nothing moves a spacing per step in this scene) and contact_weight (no contact). Adaptive substeps are off (``max_displacement=0``) so that every run takes exactly the substeps asked.
 
     python3 benchmarks/pd_convergence.py            # ~5 min on the 2-core dev machine
     python3 benchmarks/pd_convergence.py --quick
@@ -42,12 +44,13 @@ from newton_nonlocal.scenes import cantilever  # noqa: E402
 SOLVERS = [("jacobi", 0), ("jacobi_chebyshev", 0), ("cg", 0), ("cg_chebyshev", 0), ("cg", 5)]
 
 
-def make(solver: str, iterations: int, anderson: int = 0, substeps: int = 1):
+def make(solver: str, iterations: int, anderson: int = 0, substeps: int = 1, **extra):
     c = cantilever(b=10.0)
     model = c.builder.finalize("cpu")
-    cfg = nn.SolverProjectivePeridynamics.Config(solver=solver, iterations=iterations, anderson_depth=anderson,
-                                                 substeps=substeps, chebyshev_rho=0.99, cg_tolerance=1e-5,
-                                                 max_displacement=0.0)  # substeps are a knob here, not adaptive
+    kw = dict(solver=solver, iterations=iterations, anderson_depth=anderson, substeps=substeps, chebyshev_rho=0.99,
+              cg_tolerance=1e-5, max_displacement=0.0)  # substeps are a knob here, not adaptive
+    kw.update(extra)
+    cfg = nn.SolverProjectivePeridynamics.Config(**kw)
     return c, model, nn.SolverProjectivePeridynamics(model, cfg)
 
 
@@ -76,8 +79,8 @@ def convergence(iters: list[int]) -> list[dict]:
     return rows
 
 
-def tip_after(solver, iterations, anderson=0, substeps=1, steps=15):
-    c, model, s = make(solver, iterations, anderson, substeps)
+def tip_after(solver, iterations, anderson=0, substeps=1, steps=15, **extra):
+    c, model, s = make(solver, iterations, anderson, substeps, **extra)
     s0, s1 = model.state(), model.state()
     s.step(s0, s1, None, None, 1 / 60)  # warm
     s0, s1 = model.state(), model.state()
@@ -92,17 +95,26 @@ def tip_after(solver, iterations, anderson=0, substeps=1, steps=15):
 def accuracy_cost(quick: bool) -> list[dict]:
     v_ref, _, _ = tip_after("cg", 200 if not quick else 50, anderson=5, substeps=4 if not quick else 2)
     rows = []
-    knobs = [("iterations", "jacobi_chebyshev", [2, 5, 10, 20, 50, 100] if not quick else [5, 20]),
-             ("iterations", "cg", [1, 2, 5, 10, 20] if not quick else [2, 5]),
-             ("substeps", "jacobi_chebyshev", [1, 2, 4, 8] if not quick else [1, 2])]
-    for knob, solver, values in knobs:
+    # (knob, solver, values, fixed settings): one knob at a time
+    knobs = [("iterations", "jacobi_chebyshev", [2, 5, 10, 20, 50, 100] if not quick else [5, 20], {}),
+             ("iterations", "cg", [1, 2, 5, 10, 20] if not quick else [2, 5], {}),
+             ("substeps", "jacobi_chebyshev", [1, 2, 4, 8] if not quick else [1, 2], {"iterations": 10}),
+             ("tolerance", "jacobi_chebyshev", [1e-2, 1e-3, 1e-4] if not quick else [1e-2], {"iterations": 200}),
+             ("chebyshev_rho", "jacobi_chebyshev", [0.9, 0.95, 0.99] if not quick else [0.95], {"iterations": 20}),
+             ("anderson_depth", "cg", [0, 2, 5] if not quick else [2], {"iterations": 10}),
+             ("horizon_ratio", "cg", [1.5, 2.1, 3.0] if not quick else [1.5], {"iterations": 10})]
+    for knob, solver, values, fixed in knobs:
         for v in values:
-            it, sub = (v, 1) if knob == "iterations" else (10, v)
-            tip, cost, nan = tip_after(solver, it, substeps=sub)
+            kw = dict(fixed)
+            kw[knob] = v
+            it = kw.pop("iterations", 10)
+            sub = kw.pop("substeps", 1)
+            aa = kw.pop("anderson_depth", 0)
+            tip, cost, nan = tip_after(solver, it, anderson=aa, substeps=sub, **kw)
             err = abs(tip - v_ref) / abs(v_ref)
             rows.append({"knob": knob, "solver": solver, "value": v, "tip_v_over_L": tip, "reference": v_ref,
                          "relative_error": err, "wall_s_per_sim_s": cost, "nan": nan})
-            print(f"{solver:>18s} {knob}={v}: tip {tip:.4f} (ref {v_ref:.4f}) err {err:.3f}, {cost:.2f} s/s",
+            print(f"{solver:>18s} {knob}={v:g}: tip {tip:.4f} (ref {v_ref:.4f}) err {err:.3f}, {cost:.2f} s/s",
                   flush=True)
     return rows
 
@@ -125,7 +137,7 @@ def main():
     write_csv(out / "pd_accuracy_cost.csv", acc, list(acc[0].keys()))
     print_table(conv, [("solver", "solver", "s"), ("iterations", "it", "d"), ("relative_residual", "rel. res", ".2e"),
                        ("step_wall_s", "wall s", ".4f")])
-    print_table(acc, [("knob", "knob", "s"), ("solver", "solver", "s"), ("value", "value", "d"),
+    print_table(acc, [("knob", "knob", "s"), ("solver", "solver", "s"), ("value", "value", "g"),
                       ("relative_error", "tip error", ".3f"), ("wall_s_per_sim_s", "wall s/sim s", ".2f")])
     import matplotlib
 
@@ -152,7 +164,7 @@ def main():
         ax.loglog([r["wall_s_per_sim_s"] for r in rr], [max(r["relative_error"], 1e-6) for r in rr], "o-",
                   label=f"{key[1]}: {key[0]}")
         for r in rr:
-            ax.annotate(str(r["value"]), (r["wall_s_per_sim_s"], max(r["relative_error"], 1e-6)), fontsize=6)
+            ax.annotate(f"{r['value']:g}", (r["wall_s_per_sim_s"], max(r["relative_error"], 1e-6)), fontsize=6)
     ax.set_xlabel("wall time per simulated second [s] (CPU)")
     ax.set_ylabel("tip deflection error vs converged reference")
     ax.grid(True, which="both", alpha=0.3)

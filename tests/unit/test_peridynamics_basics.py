@@ -113,37 +113,43 @@ def test_calibration_reproduces_E_and_nu_on_the_lattice(nu):
     assert nu_model == pytest.approx(nu, abs=1e-6)
 
 
-def test_uniaxial_stretch_of_a_bar_gives_E():
-    """A bar pulled quasi-statically by a known force stretches by F L / (E A), measured in its middle (away from
-    the loaded and clamped ends). Measured: 1.122 % for 1 % (a 4 x 4 particle bar is 12 % softer than E because
-    its surface particles miss bonds; the optional volume skin correction overshoots to 28 % stiffer). The band
-    is 15 %; a mis-calibrated modulus (e.g. the 2D or the isotropic-average constant) trips it."""
-    E, dx, n_t = 1.0e5, 0.01, 4
-    Lb = 0.2
+def _bar_strain(n_t: int) -> float:
+    """Strain in the middle of a 0.2 m bar of n_t x n_t particles across, pulled quasi-statically to 1 %."""
+    E, Lb, width = 1.0e5, 0.2, 0.04
+    dx = width / n_t
     mat = nn.ElasticMaterial(youngs_modulus=E, poisson_ratio=0.25, density=100.0)
     b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
-    r = nn.add_elastic_box(b, lower=(0, 0, 0), upper=(Lb, n_t * dx, n_t * dx), spacing=dx, material=mat)
+    r = nn.add_elastic_box(b, lower=(0, 0, 0), upper=(Lb, width, width), spacing=dx, material=mat)
     q0 = np.array(b.particle_q)
-    left = [i for i in r if q0[i, 0] < dx]
+    nn.pin_particles(b, [i for i in r if q0[i, 0] < dx])
     right = np.array([i for i in r if q0[i, 0] > Lb - dx])
-    nn.pin_particles(b, left)
     m = b.finalize("cpu")
-    F = 0.01 * E * (n_t * dx) ** 2  # 1 % strain
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver="cg", iterations=4,
                                                                                   drag=200.0))
     s0, s1 = m.state(), m.state()
     f = np.zeros((m.particle_count, 3), np.float32)
-    f[right, 0] = F / len(right)
+    f[right, 0] = 0.01 * E * width * width / len(right)
     for st in (s0, s1):
         st.particle_f.assign(f)
     for _ in range(150):
         s.step(s0, s1, None, None, 2e-3)
         s0, s1 = s1, s0
     x = s0.particle_q.numpy()
-    sel = lambda x0: np.abs(q0[:, 0] - x0) < 0.5 * dx  # noqa: E731
-    a, c = 0.25 * Lb - 0.5 * dx, 0.75 * Lb - 0.5 * dx
-    strain = (x[sel(c), 0].mean() - x[sel(a), 0].mean()) / (c - a) - 1.0
-    assert strain == pytest.approx(0.01, rel=0.15), strain
+    a, c = 0.25 * Lb, 0.75 * Lb
+    ia = np.abs(q0[:, 0] - a) < 0.51 * dx
+    ic = np.abs(q0[:, 0] - c) < 0.51 * dx
+    return float((x[ic, 0].mean() - x[ia, 0].mean()) / (q0[ic, 0].mean() - q0[ia, 0].mean()) - 1.0)
+
+
+def test_uniaxial_stretch_of_a_bar_gives_E_and_converges_with_resolution():
+    """A bar pulled quasi-statically by a known force stretches by F L / (E A), measured in its middle (away from
+    the loaded and clamped ends). At 4 x 4 particles across the bar is softer than E because its surface
+    particles miss bonds (measured 1.124 % for 1 %; 1.079 % at 6 x 6); the error must shrink at 6 x 6. A mis-calibrated modulus
+    (e.g. the 2D or the isotropic-average constant, 10-50 % off) trips the bands."""
+    e4 = _bar_strain(4) / 0.01 - 1.0
+    e6 = _bar_strain(6) / 0.01 - 1.0
+    assert 0.0 < e4 < 0.15, e4
+    assert abs(e6) < abs(e4), (e4, e6)
 
 
 # ------------------------------------------------------------------------------------------- effects on demand
