@@ -321,9 +321,12 @@ def bond_rhs(
     dj = damp[j] * inv_h
     # damping acts on the rate of change of the bond length only (a dashpot along the bond), so rigid
     # translation and rotation are never damped
-    yn = wp.length(Yn) * safe_dir(Y, xi / r)
-    ti = bond_target(F[i], G[i], ci, xi, r, Y) * w + (ai * di) * yn
-    tj = bond_target(F[j], G[j], cj, xi, r, Y) * w + (aj * dj) * yn
+    ti = bond_target(F[i], G[i], ci, xi, r, Y) * w
+    tj = bond_target(F[j], G[j], cj, xi, r, Y) * w
+    if di > 0.0 or dj > 0.0:
+        yn = wp.length(Yn) * safe_dir(Y, xi / r)
+        ti += (ai * di) * yn
+        tj += (aj * dj) * yn
     return ai * (1.0 + di) + aj * (1.0 + dj), ti + tj
 
 
@@ -437,6 +440,7 @@ def self_contact(
     world: wp.array[wp.int32],
     max_radius: float,
     stats: wp.array[float],
+    track_touch: int,
     body_touch: wp.array[wp.int32],
     y_out: wp.array[wp.vec3],
 ):
@@ -476,7 +480,8 @@ def self_contact(
         cnt += 1
     if cnt > 0:
         wp.atomic_add(stats, ST_CONTACTS, float(cnt))
-        body_touch[body[i]] = 1
+        if track_touch != 0:
+            body_touch[body[i]] = 1
         y_out[i] = yi + dsum / float(cnt)
     else:
         y_out[i] = yi
@@ -499,6 +504,7 @@ def finalize(
     timer: wp.array[float],
     drag: float,
     body: wp.array[wp.int32],
+    track_touch: int,
     x_out: wp.array[wp.vec3],
     v_out: wp.array[wp.vec3],
     stats: wp.array[float],
@@ -524,7 +530,8 @@ def finalize(
             hit, d, n, vs = shape_query(shapes, k, y, wi, radius[i] * 1.01, eps)
             if hit == 0:
                 continue
-            body_touch[body[i]] = 1
+            if track_touch != 0:
+                body_touch[body[i]] = 1
             if d < radius[i]:
                 y = y + (radius[i] - d) * n
             # Coulomb friction: normal motion blocked this step bounds the tangential slip removed

@@ -137,7 +137,7 @@ class _Elasticity(Effect):
         self.launch(kernels.start_iterations, dim=s._n, inputs=[s._y0, self.scal, self.y_buf], device=s.device)
         self.flag.fill_(1)
         wp.capture_while(self.flag, self._iterate, ctx=ctx)
-        if self.cg is None and s.config.conserve_momentum and s._any_free_body:
+        if s._track_touch:
             s._body_sum.zero_()
             self.launch(kernels.momentum_error, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._y_star, self.c_target, self.c_weight,
@@ -173,7 +173,7 @@ class _SelfContact(Effect):
             self.launch(kernels.self_contact, dim=s._n,
                         inputs=[self.grid.id, self.y, s._x_n, s._body, s._active, s._collide,
                                 s.model.particle_inv_mass, s._radius, s._fric, s._world, s._r_max, s._stats,
-                                s._body_touch],
+                                s._track_touch, s._body_touch],
                         outputs=[self.tmp], device=dev)
             self.launch(_copy_back, dim=s._n, inputs=[self.tmp, self.y], device=dev)
         self.launch(_write_current, dim=s._n, inputs=[self.y, e.scal, e.y_buf], device=dev)
@@ -189,7 +189,8 @@ class _Finalize(Effect):
         e = s.pipeline.get("elasticity")
         self.launch(kernels.finalize, dim=s._n,
                     inputs=[e.y_buf, e.scal, s._x_n, s._y_star, s._active, s._collide, s.model.particle_inv_mass,
-                            s._radius, s._fric, s._world, s._shapes, s._eps, s._timer, s.config.drag, s._body],
+                            s._radius, s._fric, s._world, s._shapes, s._eps, s._timer, s.config.drag, s._body,
+                            s._track_touch],
                     outputs=[ctx.x, ctx.v, s._stats, s._body_touch], device=s.device)
 
 
@@ -506,10 +507,13 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
             if np.any(pmass[sel] <= 0.0) or np.any(attached[sel]):
                 free[bid] = 0
         self._any_free_body = bool(np.any(free[np.unique(body[pd])] == 1))
-        self._body_free = wp.array(free, dtype=wp.int32, device=dev)
-        self._body_mass = wp.array(np.maximum(bmass, 1e-30).astype(np.float32), dtype=float, device=dev)
-        self._body_sum = wp.zeros(nbody, dtype=wp.vec3, device=dev)
-        self._body_touch = wp.zeros(nbody, dtype=wp.int32, device=dev)
+        # per-body momentum restoration buffers only when it runs (Jacobi solvers, option on, a free body)
+        self._track_touch = int(cfg.conserve_momentum and not cfg.solver.startswith("cg") and self._any_free_body)
+        nb = nbody if self._track_touch else 1
+        self._body_free = wp.array(free[:nb], dtype=wp.int32, device=dev)
+        self._body_mass = wp.array(np.maximum(bmass[:nb], 1e-30).astype(np.float32), dtype=float, device=dev)
+        self._body_sum = wp.zeros(nb, dtype=wp.vec3, device=dev)
+        self._body_touch = wp.zeros(nb, dtype=wp.int32, device=dev)
         if np.any(ns.attach_body.numpy()[pd] >= max(model.body_count, 0)):
             raise ValueError("SolverProjectivePeridynamics: a particle is attached to a body index the model lacks")
         radius = model.particle_radius.numpy()
