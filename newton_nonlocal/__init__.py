@@ -5,6 +5,7 @@ Public surface: solvers, materials and authoring helpers.
 """
 
 from .authoring import (
+    add_bonds,
     add_cloth_grid,
     add_cloth_mesh,
     add_elastic_box,
@@ -32,6 +33,7 @@ __all__ = [
     "SolverNonlocalSPH",
     "SolverProjectivePeridynamics",
     "__version__",
+    "add_bonds",
     "add_cloth_grid",
     "add_cloth_mesh",
     "add_elastic_box",

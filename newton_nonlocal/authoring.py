@@ -21,6 +21,7 @@ from .solvers.sph.solver_nonlocal_sph import NAMESPACE, SolverNonlocalSPH
 
 __all__ = [
     "add_cloth_grid",
+    "add_bonds",
     "add_cloth_mesh",
     "add_elastic_box",
     "add_elastic_mesh",
@@ -520,3 +521,52 @@ def attach_particles(builder, indices, body: int) -> None:
     _set_particle_attr(builder, f"{PD}:attach_offset", idx, offs)
     for i in idx:
         builder.particle_mass[i] = 0.0
+
+
+def add_bonds(builder, *, horizon_ratio: float = 2.1) -> int:
+    """Write the bonds of every peridynamic body of ``builder`` that has none yet as ``pd:bond`` rows.
+
+    Bonds join particles of one body and world within ``horizon_ratio`` spacings of each other (the same rule
+    and kernels the solver uses when a model has no authored bonds). Authored bonds live in the model: they can
+    be inspected and edited before ``finalize``, and ``replicate`` copies them with the particles. Returns the
+    number of bonds added (unordered pairs). Once a model has authored bonds, every body must have them.
+    """
+    from .solvers.peridynamics.solver_projective_peridynamics import NAMESPACE as PD
+    from .solvers.peridynamics.solver_projective_peridynamics import build_bond_lists
+
+    if not (1.0 < float(horizon_ratio) <= 4.0):
+        raise ValueError(f"add_bonds: horizon_ratio must be in (1, 4] spacings, got {horizon_ratio!r}")
+    SolverProjectivePeridynamics.register_custom_attributes(builder)
+    n = builder.particle_count
+    ca = builder.custom_attributes
+    pbody = np.full(n, -1, np.int32)
+    for i, v in (ca[f"{PD}:body"].values or {}).items():
+        pbody[int(i)] = int(v)
+    nb = len(ca[f"{PD}:body_kind"].values or [])
+    spacing = list(ca[f"{PD}:body_spacing"].values or [])
+    horizon = ca[f"{PD}:body_horizon"]
+    hz = [0.0 if v is None else float(v) for v in (horizon.values or [])]
+    hz = hz + [0.0] * (nb - len(hz))
+    todo = [b for b in range(nb) if hz[b] <= 0.0 and np.any(pbody == b)]
+    if not todo:
+        return 0
+    sel = np.isin(pbody, todo)
+    delta = np.where(sel, float(horizon_ratio) * np.asarray([spacing[b] if b >= 0 else 0.0 for b in pbody]), 0.0)
+    dev = "cpu"
+    rest = wp.array(np.asarray(builder.particle_q, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=dev)
+    world = wp.array(np.asarray(builder.particle_world, dtype=np.int32), dtype=wp.int32, device=dev)
+    bodies = wp.array(pbody, dtype=wp.int32, device=dev)
+    active = wp.array(sel.astype(np.int32), dtype=wp.int32, device=dev)
+    cnt, fill = build_bond_lists(rest, world, bodies, active, delta.astype(np.float32), dev)
+    start = np.zeros(n + 1, np.int32)
+    start[1:] = np.cumsum(cnt)
+    bj = fill(wp.array(start, dtype=wp.int32, device=dev), int(start[-1])).numpy()[: int(start[-1])]
+    ii = np.repeat(np.arange(n, dtype=np.int32), cnt)
+    keep = ii < bj
+    pairs = [{f"{PD}:bond_a": int(a), f"{PD}:bond_b": int(b)} for a, b in zip(ii[keep], bj[keep], strict=True)]
+    if pairs:
+        builder.add_custom_values_batch(pairs)
+    for b in todo:
+        hz[b] = float(horizon_ratio)
+    horizon.values = hz
+    return len(pairs)

@@ -248,3 +248,37 @@ def test_embedded_mesh_follows_rigid_motion_and_homogeneous_strain():
         st.particle_q.assign(((X - c) @ A.T + c + t).astype(np.float32))
         out = mesh.update(st).numpy()
         np.testing.assert_allclose(out, (verts - c) @ A.T + c + t, atol=2e-5)
+
+
+# ------------------------------------------------------------------------------------------- authored bonds
+def test_authored_bonds_match_solver_bonds_and_replicate():
+    """Bonds written into the model (pd:bond rows, add_bonds) are the ones the solver would build, survive
+    ModelBuilder.replicate (one copy per world, offset with the particles) and step identically per world."""
+    def body_builder(bonds: bool):
+        b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
+        nn.add_elastic_box(b, lower=(0, 0, 0.1), upper=(0.08, 0.06, 0.18), spacing=0.02, material=SOFT)
+        if bonds:
+            assert nn.add_bonds(b) > 0
+            assert nn.add_bonds(b) == 0  # idempotent: every body is bonded
+        return b
+
+    ref = nn.SolverProjectivePeridynamics(body_builder(False).finalize("cpu"))
+    main = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    main.replicate(body_builder(True), 2)
+    m = main.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    assert s.bond_count == 2 * ref.bond_count
+    n1 = ref.model.particle_count
+    start = s._bond_start.numpy()
+    j = s._bond_j.numpy()
+    rs, rj = ref._bond_start.numpy(), ref._bond_j.numpy()
+    for i in range(n1):
+        assert sorted(rj[rs[i]:rs[i + 1]]) == sorted(j[start[i]:start[i + 1]])
+        assert sorted(rj[rs[i]:rs[i + 1]] + n1) == sorted(j[start[i + n1]:start[i + n1 + 1]])
+    s0, s1 = m.state(), m.state()
+    for _ in range(5):
+        s.step(s0, s1, None, None, 1 / 60)
+        s0, s1 = s1, s0
+    q = s0.particle_q.numpy()
+    off = m.particle_q.numpy()[n1:] - m.particle_q.numpy()[:n1]
+    np.testing.assert_allclose(q[n1:] - off, q[:n1], atol=1e-5)

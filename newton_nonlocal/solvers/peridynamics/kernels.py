@@ -730,7 +730,6 @@ def momentum_error(
     active: wp.array[wp.int32],
     body: wp.array[wp.int32],
     body_free: wp.array[wp.int32],
-    timer: wp.array[float],
     body_sum: wp.array[wp.vec3],
     body_touch: wp.array[wp.int32],
 ):
@@ -741,7 +740,6 @@ def momentum_error(
     contact passes) are flagged in ``body_touch`` and left alone: their momentum change is the contact's, which
     a truncated iteration does not resolve either."""
     i = wp.tid()
-    h = timer[1]
     if active[i] == 0:
         return
     b = body[i]

@@ -141,7 +141,7 @@ class _Elasticity(Effect):
             s._body_sum.zero_()
             self.launch(kernels.momentum_error, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._y_star, self.c_target, self.c_weight,
-                                s.model.particle_mass, s._active, s._body, s._body_free, s._timer],
+                                s.model.particle_mass, s._active, s._body, s._body_free],
                         outputs=[s._body_sum, s._body_touch], device=s.device)
             self.launch(kernels.momentum_fix, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._active, s._body, s._body_free, s._body_mass, s._body_sum,
@@ -192,6 +192,29 @@ class _Finalize(Effect):
                             s._radius, s._fric, s._world, s._shapes, s._eps, s._timer, s.config.drag, s._body,
                             s._track_touch],
                     outputs=[ctx.x, ctx.v, s._stats, s._body_touch], device=s.device)
+
+
+def build_bond_lists(rest: wp.array, world: wp.array, body: wp.array, active: wp.array, horizon: np.ndarray, device):
+    """Bonds within ``max(delta_i, delta_j)`` [m] of the same world and body, on ``device``: returns the per-particle
+    counts (NumPy) and ``fill(start, total) -> wp.array`` of neighbour ids (CSR order). Shared by the solver and
+    :func:`newton_nonlocal.add_bonds`."""
+    n = rest.shape[0]
+    h = wp.array(horizon, dtype=float, device=device)
+    max_h = float(np.max(horizon)) if len(horizon) else 0.0
+    grid = wp.HashGrid(128, 128, 128, device=device)
+    grid.reserve(n, with_groups=True)
+    grid.build(rest, max(max_h, 1e-9), groups=world)
+    count = wp.zeros(n, dtype=wp.int32, device=device)
+    wp.launch(kernels.count_bonds, dim=n, inputs=[grid.id, rest, world, body, h, active, max_h], outputs=[count],
+              device=device)
+
+    def fill(start: wp.array, total: int) -> wp.array:
+        bj = wp.zeros(max(total, 1), dtype=wp.int32, device=device)
+        wp.launch(kernels.fill_bonds, dim=n, inputs=[grid.id, rest, world, body, h, active, max_h, start],
+                  outputs=[bj], device=device)
+        return bj
+
+    return count.numpy(), fill
 
 
 @wp.kernel
@@ -363,7 +386,10 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         - frequency ``pd:material``: ``material_youngs_modulus`` [Pa], ``material_poisson_ratio`` [-],
           ``material_density`` [kg/m^3], ``material_damping`` [s], ``material_deviatoric_fraction`` [-],
           ``material_friction`` [-];
-        - frequency ``pd:body``: ``body_kind`` (3 solid, 2 shell, 1 rod), ``body_spacing`` [m];
+        - frequency ``pd:body``: ``body_kind`` (3 solid, 2 shell, 1 rod), ``body_spacing`` [m], ``body_horizon``
+          (horizon in spacings its bonds were authored with, 0 = the solver builds them);
+        - frequency ``pd:bond``: ``bond_a``, ``bond_b`` (particle indices of an unordered bond, offset by
+          ``replicate``), written by :func:`newton_nonlocal.add_bonds`;
         - per particle: ``pd:material`` and ``pd:body`` (int32 rows, -1 = not a peridynamic particle, offset by
           ``replicate``), ``pd:volume`` [m^3], ``pd:collide`` (0 for a rod's virtual particles),
           ``pd:attach_body`` (Newton body the particle follows, -1 none) and ``pd:attach_offset`` [m] (its
@@ -382,6 +408,12 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                                         namespace=NAMESPACE))
         builder.add_custom_attribute(CA(name="body_spacing", frequency=f"{NAMESPACE}:body", dtype=wp.float32,
                                         namespace=NAMESPACE))
+        builder.add_custom_attribute(CA(name="body_horizon", frequency=f"{NAMESPACE}:body", dtype=wp.float32,
+                                        namespace=NAMESPACE, default=0.0))
+        builder.add_custom_frequency(ModelBuilder.CustomFrequency(name="bond", namespace=NAMESPACE))
+        for end in ("a", "b"):
+            builder.add_custom_attribute(CA(name=f"bond_{end}", frequency=f"{NAMESPACE}:bond", dtype=wp.int32,
+                                            namespace=NAMESPACE, references=F.PARTICLE))
         builder.add_custom_attribute(CA(name="material", frequency=F.PARTICLE, dtype=wp.int32, namespace=NAMESPACE,
                                         default=-1, references=f"{NAMESPACE}:material"))
         builder.add_custom_attribute(CA(name="body", frequency=F.PARTICLE, dtype=wp.int32, namespace=NAMESPACE,
@@ -439,6 +471,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         friction = ns.material_friction.numpy()
         kinds = ns.body_kind.numpy()
         spacings = ns.body_spacing.numpy()
+        horizons = ns.body_horizon.numpy() if hasattr(ns, "body_horizon") else np.zeros(len(kinds))
         if np.any(body[pd] >= len(kinds)):
             raise ValueError("SolverProjectivePeridynamics: a particle references an unknown pd body row")
         vol = ns.volume.numpy().astype(np.float64)
@@ -465,10 +498,11 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
             k = int(kinds[bid])
             dx = float(spacings[bid])
             v_ref = float(np.median(vol[sel]))
-            offs = prototype_offsets(k, ratio)
+            b_ratio = float(horizons[bid]) if horizons[bid] > 0.0 else ratio
+            offs = prototype_offsets(k, b_ratio)
             w0_proto = float(np.mean([len(o) for o in offs])) * v_ref
             for m in mats:
-                c, kv, kd, nu_model = calibrate(k, float(E[m]), float(nu[m]), v_ref, ratio)
+                c, kv, kd, nu_model = calibrate(k, float(E[m]), float(nu[m]), v_ref, b_ratio)
                 if k == KIND_SHELL and abs(nu_model - float(nu[m])) > 0.01:
                     key = ("shell_nu", int(m))
                     if key not in self.calibration:
@@ -525,31 +559,30 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self._fric = wp.array(np.where(pd, friction[mat_p], 0.0).astype(np.float32), dtype=float, device=dev)
         self._gamma = float(cfg.relaxation)
 
-        # bonds (device): hash grid on the rest positions grouped by world, same body only
+        # bonds: authored in the model (pd:bond rows, add_bonds) or built here on the device
         self.rest_q = wp.clone(model.particle_q)
-        horizon = wp.array((ratio * pspacing).astype(np.float32), dtype=float, device=dev)
-        max_h = float(ratio * np.max(pspacing[pd]))
-        grid = wp.HashGrid(128, 128, 128, device=dev)
-        grid.reserve(n, with_groups=True)
-        grid.build(self.rest_q, max_h, groups=self._world)
-        count = wp.zeros(n, dtype=wp.int32, device=dev)
-        wp.launch(kernels.count_bonds, dim=n, inputs=[grid.id, self.rest_q, self._world, self._body, horizon,
-                                                      self._active, max_h], outputs=[count], device=dev)
-        cnt = count.numpy()
+        authored = self._authored_bonds(ns, pd, body, n)
+        if authored is not None:
+            start, bj = authored
+            cnt = np.diff(start)
+        else:
+            cnt, fill = build_bond_lists(self.rest_q, self._world, self._body, self._active,
+                                         (ratio * pspacing).astype(np.float32), dev)
         lonely = np.where(pd & (cnt == 0))[0]
         if len(lonely):
             raise ValueError(
                 f"SolverProjectivePeridynamics: {len(lonely)} particles have no bond (e.g. particle {int(lonely[0])} "
                 f"of body row {int(body[lonely[0]])} at {q[lonely[0]]}); every particle needs a neighbour of its own "
                 f"body within horizon_ratio ({ratio}) x spacing")
-        start = np.zeros(n + 1, np.int32)
-        start[1:] = np.cumsum(cnt)
+        if authored is None:
+            start = np.zeros(n + 1, np.int32)
+            start[1:] = np.cumsum(cnt)
+            self._bond_start = wp.array(start, dtype=wp.int32, device=dev)
+            self._bond_j = fill(self._bond_start, int(start[-1]))
+        else:
+            self._bond_start = wp.array(start, dtype=wp.int32, device=dev)
+            self._bond_j = wp.array(bj if len(bj) else np.zeros(1, np.int32), dtype=wp.int32, device=dev)
         self.bond_count = int(start[-1])
-        self._bond_start = wp.array(start, dtype=wp.int32, device=dev)
-        self._bond_j = wp.zeros(max(self.bond_count, 1), dtype=wp.int32, device=dev)
-        wp.launch(kernels.fill_bonds, dim=n, inputs=[grid.id, self.rest_q, self._world, self._body, horizon,
-                                                     self._active, max_h, self._bond_start],
-                  outputs=[self._bond_j], device=dev)
         self._bond_xi = wp.zeros(max(self.bond_count, 1), dtype=wp.vec3, device=dev)
         self._kinv = wp.zeros(n, dtype=wp.mat33, device=dev)
         w0 = wp.zeros(n, dtype=float, device=dev)
@@ -584,6 +617,28 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         if cfg.self_collision and bodies_per_world > 1:
             self.pipeline.add(_SelfContact(self))
         self.pipeline.add(_Finalize(self))
+
+    def _authored_bonds(self, ns, pd, body, n):
+        """CSR ``(start, j)`` of the bonds authored as ``pd:bond`` rows (both directions), or None."""
+        a = ns.bond_a.numpy() if hasattr(ns, "bond_a") else np.zeros(0, np.int32)
+        if len(a) == 0:
+            return None
+        b = ns.bond_b.numpy()
+        horizons = ns.body_horizon.numpy()
+        missing = [int(x) for x in np.unique(body[pd]) if horizons[x] <= 0.0]
+        if missing:
+            raise ValueError(
+                f"SolverProjectivePeridynamics: the model has authored bonds, but body row(s) {missing[:5]} have none; "
+                "call newton_nonlocal.add_bonds(builder) after adding every body (or author no bonds at all)")
+        ok = (a >= 0) & (b >= 0) & (a < n) & (b < n)
+        a, b = a[ok], b[ok]
+        ii = np.concatenate([a, b])
+        jj = np.concatenate([b, a])
+        order = np.lexsort((jj, ii))
+        ii, jj = ii[order], jj[order]
+        start = np.zeros(n + 1, np.int32)
+        start[1:] = np.cumsum(np.bincount(ii, minlength=n))
+        return start, jj.astype(np.int32)
 
     def _bodies_per_world(self, body, pd) -> int:
         w = self.model.particle_world.numpy()
