@@ -210,3 +210,22 @@ def test_rod_resists_twist():
     assert peak > 0.05  # it did twist
     assert a[np.argmax(a):].min() < 0.5 * peak  # and came back
     assert peak < np.pi  # bounded: the rod did not spin freely
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "measured: the card-10 beam (b = 10) with 8 substeps of a 1/60 s step, 10 Jacobi sweeps and chebyshev_rho = "
+    "0.99 diverges (tip at ~100 beam lengths after 0.25 s; 4 substeps stay bounded). A fixed rho that "
+    "overestimates the spectral radius of a shorter, better-conditioned substep is unstable. A safeguard (plain "
+    "sweeps once a sweep moves more than twice the first sweep's distance) stopped it but also tripped on contact "
+    "substeps of the cloth drape and broke that test's stretch bound, so it was not kept. Fix: estimate rho per "
+    "substep (e.g. a few power iterations) instead of a constant."))
+def test_chebyshev_with_an_overestimated_rho_stays_bounded():
+    from newton_nonlocal.scenes import cantilever
+
+    c = cantilever(b=10.0)
+    m = c.builder.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(
+        iterations=10, substeps=8, chebyshev_rho=0.99, max_displacement=0.0))
+    st = _run(m, s, 15, 1 / 60)
+    x = st.particle_q.numpy()
+    assert np.all(np.isfinite(x)) and np.abs(x).max() < 1.0
