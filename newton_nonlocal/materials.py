@@ -94,8 +94,8 @@ class ElasticMaterial:
             mu + lambda / 2. It does not change the response to homogeneous strain; it sets how strongly
             non-affine deformation is resisted, which is the bending stiffness of shells and rods (thesis
             fig. 42: "bending through mu"). In a thick body it adds a nonlocal bending stiffness on top of the
-            continuum's (the card-10 cantilever sags less at 2/3 than at 0; converged numbers are still open,
-            docs/peridynamics.md). Default 2/3 (mu = lambda).
+            continuum's (card-10 cantilever, 4 particles thick, first bending frequency / Euler-Bernoulli: 0.953 at
+            0, 1.047 at 1/3, 1.143 at 2/3; benchmarks/pd_cantilever.py). Default 2/3 (mu = lambda, the thesis').
         friction: Coulomb friction coefficient against solids and other bodies [-].
         name: label used in messages.
 
