@@ -82,7 +82,8 @@ def static(b: float, beta: float, periods: float, iterations: int) -> dict:
         if k % max(n // 10, 1) == 0 or k == n - 1:
             hist.append(c.tip_deflection(st.particle_q.numpy())[0])
     ref = elastica_reference("self_weight").get(b, (float("nan"),))[0]
-    return {"case": "static", "b": b, "deviatoric_fraction": beta, "periods": periods, "v_over_L": hist[-1],
+    return {"case": "static", "b": b, "deviatoric_fraction": beta, "cfl": 1.0, "iterations": iterations,
+            "periods": periods, "v_over_L": hist[-1],
             "elastica": ref, "v_over_L_history": hist, "still_growing": bool(hist[-1] > hist[-2] * 1.005),
             "wall_s": time.perf_counter() - t0}
 
