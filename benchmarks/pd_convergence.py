@@ -11,8 +11,8 @@ step's wall time. The step is repeated from the same state for each iteration co
 
 Part 2 - accuracy vs cost: the tip deflection after 0.25 s (15 steps of 1/60 s) against a reference (cg +
 Anderson(5), 200 iterations per step, 4 substeps, default horizon), one knob at a time: iterations
-(jacobi_chebyshev, cg), substeps, tolerance (200-iteration cap), chebyshev_rho (jacobi_chebyshev), anderson_depth
-and horizon_ratio (cg, 10 iterations; a different horizon is also a different discrete model, so its error
+(jacobi_chebyshev, cg), substeps, tolerance (200-iteration cap), chebyshev_rho and relaxation (jacobi_chebyshev,
+20 iterations), anderson_depth, cg_tolerance and horizon_ratio (cg, 10 iterations; a different horizon is also a different discrete model, so its error
 includes the model change). Error = |v - v_ref| / |v_ref|; cost = wall time per simulated second. Not swept
 here: max_displacement (nothing moves a spacing per step in this scene) and contact_weight (no contact). Adaptive substeps are off (``max_displacement=0``) so that every run takes exactly the substeps asked.
 
@@ -101,7 +101,9 @@ def accuracy_cost(quick: bool) -> list[dict]:
              ("tolerance", "jacobi_chebyshev", [1e-2, 1e-3, 1e-4] if not quick else [1e-2], {"iterations": 200}),
              ("chebyshev_rho", "jacobi_chebyshev", [0.9, 0.95, 0.99] if not quick else [0.95], {"iterations": 20}),
              ("anderson_depth", "cg", [0, 2, 5] if not quick else [2], {"iterations": 10}),
-             ("horizon_ratio", "cg", [1.5, 2.1, 3.0] if not quick else [1.5], {"iterations": 10})]
+             ("horizon_ratio", "cg", [1.5, 2.1, 3.0] if not quick else [1.5], {"iterations": 10}),
+             ("relaxation", "jacobi_chebyshev", [0.7, 0.9, 1.0] if not quick else [0.9], {"iterations": 20}),
+             ("cg_tolerance", "cg", [1e-3, 1e-5, 1e-7] if not quick else [1e-3], {"iterations": 10})]
     for knob, solver, values, fixed in knobs:
         for v in values:
             kw = dict(fixed)
