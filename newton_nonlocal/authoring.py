@@ -48,6 +48,19 @@ def _check_spacing(spacing, where: str) -> float:
     return s
 
 
+def _check_positions(positions, where: str, what: str) -> np.ndarray:
+    """``(N, 3)`` finite positions [m] as float64, or an error naming the first bad one."""
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(f"{where}: positions must have shape (N, 3), got {pos.shape}")
+    if len(pos) == 0:
+        raise ValueError(f"{where}: no positions given (empty {what})")
+    bad = np.where(~np.all(np.isfinite(pos), axis=1))[0]
+    if len(bad):
+        raise ValueError(f"{where}: position {int(bad[0])} is not finite: {pos[bad[0]]}")
+    return pos
+
+
 def _check_material(material, where: str) -> FluidMaterial:
     if not isinstance(material, FluidMaterial):
         raise TypeError(
@@ -95,14 +108,7 @@ def add_fluid_particles(
     _check_material(material, where)
     if dimension not in (2, 3):
         raise ValueError(f"{where}: dimension must be 2 or 3, got {dimension!r}")
-    pos = np.asarray(positions, dtype=np.float64)
-    if pos.ndim != 2 or pos.shape[1] != 3:
-        raise ValueError(f"{where}: positions must have shape (N, 3), got {pos.shape}")
-    if len(pos) == 0:
-        raise ValueError(f"{where}: no positions given (empty fluid)")
-    bad = np.where(~np.all(np.isfinite(pos), axis=1))[0]
-    if len(bad):
-        raise ValueError(f"{where}: position {int(bad[0])} is not finite: {pos[bad[0]]}")
+    pos = _check_positions(positions, where, "fluid")
     if velocities is None:
         vel = np.zeros_like(pos)
     else:
@@ -320,14 +326,7 @@ def add_elastic_particles(
     _check_elastic(material, where)
     if kind not in _KIND:
         raise ValueError(f"{where}: kind must be 'solid', 'shell' or 'rod', got {kind!r}")
-    pos = np.asarray(positions, dtype=np.float64)
-    if pos.ndim != 2 or pos.shape[1] != 3:
-        raise ValueError(f"{where}: positions must have shape (N, 3), got {pos.shape}")
-    if len(pos) == 0:
-        raise ValueError(f"{where}: no positions given (empty body)")
-    bad = np.where(~np.all(np.isfinite(pos), axis=1))[0]
-    if len(bad):
-        raise ValueError(f"{where}: position {int(bad[0])} is not finite: {pos[bad[0]]}")
+    pos = _check_positions(positions, where, "body")
     n = len(pos)
     vol = np.broadcast_to(np.asarray(dx**3 if volume is None else volume, dtype=np.float64), (n,))
     if not np.all(np.isfinite(vol) & (vol > 0.0)):
