@@ -54,7 +54,7 @@ import warp as wp  # noqa: E402
 import newton_nonlocal as nn  # noqa: E402
 from newton_nonlocal.scenes import dam_break_2d, front_position, hydrostatic_tank_2d  # noqa: E402
 
-wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING
 
 FPS = 200.0
 DEFAULT_N = 25

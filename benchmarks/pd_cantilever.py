@@ -99,7 +99,7 @@ def main():
     ap.add_argument("--out", default="out/benchmarks")
     ap.add_argument("--docs", action="store_true")
     a = ap.parse_args()
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     rows = []
     for beta in a.betas:
         r = frequency(a.b, beta, a.cfl, a.iterations)

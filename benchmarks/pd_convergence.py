@@ -126,7 +126,7 @@ def main():
     ap.add_argument("--out", default="out/benchmarks")
     ap.add_argument("--docs", action="store_true", help="also copy plots and CSV into docs/")
     a = ap.parse_args()
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     out = Path(a.out)
     iters = [1, 2, 5, 10, 20, 50, 100, 200] if not a.quick else [1, 5, 20]
     conv = convergence(iters)

@@ -119,7 +119,7 @@ def main():
     ap.add_argument("--device", default=None)
     ap.add_argument("--out", default=os.environ.get("OUT", "out/benchmarks"))
     a = ap.parse_args()
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     device = a.device or ("cuda:0" if wp.get_cuda_device_count() else "cpu")
     os.makedirs(a.out, exist_ok=True)
     rows = []

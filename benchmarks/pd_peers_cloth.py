@@ -132,7 +132,7 @@ def main():
         "cap within 1 s for spring_kd 0 and 1e-3, with and without triangle terms), so it is not reported until "
         "the set-up is understood"))
     a = ap.parse_args()
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     rows = [measure("SolverProjectivePeridynamics", lambda: run_ours(a.seconds), a.seconds),
             measure("SolverVBD", lambda: _newton_cloth("vbd"), a.seconds)]
     if a.xpbd:

@@ -58,7 +58,7 @@ import newton  # noqa: E402
 import newton_nonlocal as nn  # noqa: E402
 from benchmarks.peers.splishsplash import run_splishsplash  # noqa: E402
 
-wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING
 
 
 # ----------------------------------------------------------------------------- ours: generic timed run

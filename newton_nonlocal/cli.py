@@ -1,5 +1,13 @@
 # SPDX-License-Identifier: Apache-2.0
-"""``newton-nonlocal demo``: the default scene (3D dam break against a fixed box) to USD + PNG under out/."""
+"""The ``newton-nonlocal`` command line (also ``python3 -m newton_nonlocal``).
+
+- ``run SCENE.usda -o OUT.usda [--frames N] [--fps F] [--device D] ...``: import a USD scene, simulate it with the
+  solvers it needs, write time-sampled USD next to it (sublayering the scene), with a progress bar, a JSON log and
+  optionally a PNG preview.
+- ``info SCENE.usda``: what the scene holds (bodies, materials, particles, rigid bodies) and which solvers and
+  effects will run.
+- ``demo``: ``run`` on the bundled default scene (``examples/scenes/dam_break.usda``) into ``out/``.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +16,9 @@ import json
 import os
 import sys
 import time
+
+DEFAULT_SCENE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples", "scenes",
+                             "dam_break.usda")
 
 
 def _preview(path, q, title):
@@ -27,65 +38,168 @@ def _preview(path, q, title):
     plt.close(fig)
 
 
-def demo(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="newton-nonlocal demo", description=__doc__)
+def _add_scene_args(p):
+    p.add_argument("scene", help="USD scene (.usd/.usda/.usdc/.usdz) authored with the newton-nonlocal schema")
+    p.add_argument("--particle-budget", type=int, default=None, help="override nonlocal:particleBudget")
+    p.add_argument("--spacing-scale", type=float, default=1.0,
+                   help="multiply every authored nonlocal:spacing (e.g. 2 for a quick coarse run)")
+
+
+def _import(a):
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    from .usd import import_usd
+
+    return import_usd(a.scene, particle_budget=a.particle_budget, spacing_scale=a.spacing_scale)
+
+
+def _describe(scene, runner=None) -> list[str]:
+    lines = [f"scene {scene.source or '<in-memory>'}: {scene.particle_count} particles, "
+             f"{scene.builder.body_count} rigid bodies, {scene.builder.shape_count} shapes; fps {scene.settings['fps']}, "
+             f"frames {scene.settings['frames']}"]
+    for b in scene.bodies:
+        lines.append(f"  body {b.path} ({b.prim_type}, {b.sampling}): {len(b.particles)} particles at "
+                     f"{b.spacing:.4g} m, material {b.material_path} ({b.model}) -> {b.solver}")
+    lines.append(f"  solvers: {', '.join(scene.solvers)}"
+                 + (f" (rigid: {scene.settings['rigidSolver']})" if "rigid" in scene.solvers else ""))
+    if runner is not None:
+        for name, eff in runner.effects.items():
+            lines.append(f"  effects of {name}: {', '.join(eff)}")
+    return lines
+
+
+def info(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="newton-nonlocal info", description="List what a USD scene holds and which "
+                                "solvers and effects will run.")
+    _add_scene_args(p)
+    p.add_argument("--device", default="cpu", help="device used to build the solvers (default cpu)")
+    a = p.parse_args(argv)
+    from .usd import SceneRunner, UsdSceneError
+
+    try:
+        scene = _import(a)
+        runner = SceneRunner(scene, a.device)
+    except UsdSceneError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print("\n".join(_describe(scene, runner)))
+    return 0
+
+
+def run(argv=None, *, prog="newton-nonlocal run") -> int:
+    p = argparse.ArgumentParser(prog=prog, description="Simulate a USD scene and write time-sampled USD.")
+    _add_scene_args(p)
+    p.add_argument("-o", "--output", required=True, help="output .usda/.usdc (sublayers the scene)")
+    p.add_argument("--frames", type=int, default=None, help="frames to simulate (default: nonlocal:frames)")
+    p.add_argument("--fps", type=float, default=None, help="frames per second (default: nonlocal:fps)")
     p.add_argument("--device", default=None, help="warp device (default: cuda if present, else cpu)")
-    p.add_argument("--spacing", type=float, default=0.04, help="particle spacing [m]")
-    p.add_argument("--frames", type=int, default=60, help="frames of 1/30 s")
-    p.add_argument("--out", default="out", help="output folder")
+    p.add_argument("--save-every", type=int, default=1, help="save the output layer every N frames (default 1)")
+    p.add_argument("--no-surface", action="store_true", help="do not export fluid surface meshes")
+    p.add_argument("--preview", default=None, help="write a PNG preview of the last frame here")
+    p.add_argument("--log", default=None, help="JSON log of per-frame solver stats (default: OUTPUT with .json)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
 
     import warp as wp
+    from tqdm import tqdm
 
-    wp.config.quiet = True
-    import newton_nonlocal as nn
-    from newton_nonlocal.scenes import dam_break_3d
-    from newton_nonlocal.usd import ParticleUsdWriter
+    from .usd import SceneExporter, SceneRunner, UsdSceneError
 
+    try:
+        scene = _import(a)
+    except UsdSceneError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if a.fps is not None:
+        if not (a.fps > 0):
+            print(f"error: --fps must be > 0, got {a.fps}", file=sys.stderr)
+            return 2
+        scene.settings["fps"] = float(a.fps)
+    frames = int(scene.settings["frames"] if a.frames is None else a.frames)
+    if frames < 0:
+        print(f"error: --frames must be >= 0, got {frames}", file=sys.stderr)
+        return 2
     device = a.device or ("cuda" if wp.get_cuda_device_count() else "cpu")
-    builder, info = dam_break_3d(spacing=a.spacing)
-    model = builder.finalize(device)
-    solver = nn.SolverNonlocalSPH(model)
-    s0, s1 = model.state(), model.state()
-    os.makedirs(a.out, exist_ok=True)
-    usd = ParticleUsdWriter(os.path.join(a.out, "dam_break.usda"), fps=30, radius=0.5 * a.spacing)
-    usd.add_box("obstacle", (1.0, 0.3, 0.1), (0.06, 0.1, 0.1))
-    usd.write(s0.particle_q.numpy())
-    print(f"dam break 3D: {model.particle_count} particles, spacing {a.spacing} m, device {device}, "
-          f"effects {', '.join(solver.active_effects)}", flush=True)
-    t0 = time.perf_counter()
+    runner = SceneRunner(scene, device)
+    for line in _describe(scene, runner):
+        print(line, flush=True)
+    exporter = SceneExporter(scene, runner, a.output, save_every=a.save_every,
+                             surface=False if a.no_surface else None)
+    exporter.write_frame()
     log = []
-    for f in range(a.frames):
-        solver.step(s0, s1, None, None, 1.0 / 30.0)
-        s0, s1 = s1, s0
-        st = solver.stats()
-        q = s0.particle_q.numpy()
-        usd.write(q)
-        log.append(st)
-        print(f"  frame {f + 1:3d}/{a.frames}  t={((f + 1) / 30):.3f} s  substeps {st['substeps']:2d}  "
-              f"CG iters {st['pressure_iterations']:4d}  density err {100 * st['mean_density_error']:.3f} %  "
-              f"wall {time.perf_counter() - t0:.1f} s", flush=True)
-        if st["nan_particles"]:
-            print("  NaN detected: stopping", file=sys.stderr)
-            break
-    usd.close()
-    png = os.path.join(a.out, "dam_break.png")
-    _preview(png, s0.particle_q.numpy(), f"dam break, t = {len(log) / 30:.2f} s")
-    with open(os.path.join(a.out, "dam_break_log.json"), "w") as fh:
-        json.dump({"particles": model.particle_count, "spacing": a.spacing, "frames": log}, fh, indent=1)
-    print(f"wrote {usd.path}, {png}")
-    return 0
+    t0 = time.perf_counter()
+    bar = tqdm(total=frames, unit="frame", disable=a.quiet, file=sys.stdout, dynamic_ncols=True)
+    status = 0
+    try:
+        for _ in range(frames):
+            stats = runner.step()
+            exporter.write_frame()
+            log.append({"frame": runner.frame, "time": runner.time, **stats})
+            post = {}
+            if "sph" in stats:
+                post["dens_err"] = f"{100 * stats['sph']['mean_density_error']:.2f}%"
+                post["cg"] = stats["sph"]["pressure_iterations"]
+            if "pd" in stats:
+                post["pd_sub"] = stats["pd"].get("substeps", 0)
+            bar.set_postfix(post, refresh=False)
+            bar.update(1)
+            bad = runner.nan_particles()
+            if bad:
+                bar.close()
+                print(f"error: {bad} particles became NaN at frame {runner.frame}; stopping (frames so far are saved)",
+                      file=sys.stderr)
+                status = 3
+                break
+    finally:
+        bar.close()
+        exporter.close()
+    wall = time.perf_counter() - t0
+    log_path = a.log or os.path.splitext(a.output)[0] + ".json"
+    with open(log_path, "w") as fh:
+        json.dump({"scene": scene.source, "device": str(runner.device), "particles": scene.particle_count,
+                   "solvers": list(scene.solvers), "effects": {k: list(v) for k, v in runner.effects.items()},
+                   "frames": log, "wall_s": wall}, fh, indent=1, default=float)
+    if a.preview:
+        q = runner.state.particle_q.numpy()
+        _preview(a.preview, q, f"{os.path.basename(a.scene)}, t = {runner.time:.2f} s")
+    print(f"wrote {exporter.path} ({exporter.frames_written} time samples), {log_path}"
+          + (f", {a.preview}" if a.preview else "") + f"; {runner.frame} frames in {wall:.1f} s", flush=True)
+    return status
+
+
+def demo(argv=None) -> int:
+    """``run`` on the bundled dam break into out/ (with a PNG preview)."""
+    argv = list(argv or [])
+    out = "out"
+    if "--out" in argv:
+        k = argv.index("--out")
+        out = argv[k + 1]
+        del argv[k:k + 2]
+    os.makedirs(out, exist_ok=True)
+    return run([DEFAULT_SCENE, "-o", os.path.join(out, "dam_break.usda"), "--preview",
+                os.path.join(out, "dam_break.png"), *argv], prog="newton-nonlocal demo")
+
+
+USAGE = """usage: newton-nonlocal COMMAND ...
+
+commands:
+  run SCENE.usda -o OUT.usda [--frames N] [--fps F] [--device D]   simulate a USD scene, write time-sampled USD
+  info SCENE.usda                                                  list bodies, solvers and effects of a scene
+  demo [--out DIR] [run options]                                   run the bundled dam break into out/
+"""
 
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
-        print("usage: newton-nonlocal demo [--device D] [--spacing m] [--frames N] [--out DIR]")
+        print(USAGE)
         return 0
-    if argv[0] == "demo":
-        return demo(argv[1:])
-    print(f"unknown command {argv[0]!r}; try 'newton-nonlocal demo'", file=sys.stderr)
-    return 2
+    cmd = {"run": run, "info": info, "demo": demo}.get(argv[0])
+    if cmd is None:
+        print(f"unknown command {argv[0]!r}\n{USAGE}", file=sys.stderr)
+        return 2
+    return cmd(argv[1:])
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ import os
 import pytest
 import warp as wp
 
-wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING
 # reuse one kernel cache across the whole suite (and across CI runs when the folder is cached)
 if os.environ.get("NEWTON_NONLOCAL_KERNEL_CACHE"):
     wp.config.kernel_cache_dir = os.environ["NEWTON_NONLOCAL_KERNEL_CACHE"]

@@ -1,6 +1,23 @@
 # SPDX-License-Identifier: Apache-2.0
-"""USD export (and, in later releases, scene authoring) for newton-nonlocal."""
+"""USD for newton-nonlocal: the codeless schema, scene import, running and time-sampled export.
 
-from .writer import ParticleUsdWriter
+Importing this package registers the schema (``NonlocalSceneAPI``, ``NonlocalParticleMaterialAPI``,
+``NonlocalParticleBodyAPI``) with USD. See docs/usd.md for every attribute.
+"""
 
-__all__ = ["ParticleUsdWriter"]
+from . import schema
+from .reader import ImportedScene, ParticleBody, UsdSceneError, import_usd
+from .runner import SceneRunner
+from .writer import ParticleUsdWriter, SceneExporter
+
+schema.register()
+
+__all__ = [
+    "ImportedScene",
+    "ParticleBody",
+    "ParticleUsdWriter",
+    "SceneExporter",
+    "SceneRunner",
+    "UsdSceneError",
+    "import_usd",
+]

@@ -1,0 +1,111 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Run an :class:`~newton_nonlocal.usd.reader.ImportedScene`: Newton's rigid solver, then our particle solvers.
+
+One frame (``1 / fps`` s):
+
+1. the rigid solver (``nonlocal:rigidSolver``) advances the bodies on a model that holds no particles (so it never
+   integrates ours), with Newton's collision pipeline, ``rigidSubsteps`` substeps;
+2. the particle solvers step, in order ``sph`` then ``pd``, each only on its own particles, seeing the bodies at
+   their start-of-frame pose and twist as moving solids;
+3. the new body poses are copied into the particle state.
+
+Particles do not push the bodies back yet (two-way coupling is planned); bodies push particles.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import warp as wp
+
+__all__ = ["SceneRunner"]
+
+
+class SceneRunner:
+    """Finalize the models of an imported scene, build only the solvers it needs, and step frames.
+
+    Args:
+        scene: an :class:`~newton_nonlocal.usd.reader.ImportedScene`.
+        device: Warp device (default: Warp's default device).
+
+    Attributes:
+        model: the Newton model with our particles; ``state``: the current state (after :meth:`step`).
+        solvers: ``{"sph": SolverNonlocalSPH, "pd": SolverProjectivePeridynamics}`` (only those needed).
+        rigid_solver: the Newton solver of the bodies, or None.
+        frame, time: frames stepped and simulated time [s].
+    """
+
+    def __init__(self, scene, device=None):
+        import newton
+
+        from ..solvers import SolverNonlocalSPH, SolverProjectivePeridynamics
+
+        self.scene = scene
+        self.device = wp.get_device(device)
+        self.fps = float(scene.settings["fps"])
+        self.dt = 1.0 / self.fps
+        self.model = scene.builder.finalize(self.device)
+        self.solvers = {}
+        if scene.sph_config is not None:
+            self.solvers["sph"] = SolverNonlocalSPH(self.model, scene.sph_config)
+        if scene.pd_config is not None:
+            self.solvers["pd"] = SolverProjectivePeridynamics(self.model, scene.pd_config)
+        self.state, self._next = self.model.state(), self.model.state()
+        self.rigid_solver = None
+        if scene.rigid_builder is not None:
+            self.rigid_model = scene.rigid_builder.finalize(self.device)
+            kind = scene.settings["rigidSolver"]
+            if kind == "xpbd":
+                self.rigid_solver = newton.solvers.SolverXPBD(self.rigid_model, iterations=4)
+            elif kind == "featherstone":
+                self.rigid_solver = newton.solvers.SolverFeatherstone(self.rigid_model)
+            else:
+                self.rigid_solver = newton.solvers.SolverSemiImplicit(self.rigid_model)
+            self._rs0, self._rs1 = self.rigid_model.state(), self.rigid_model.state()
+            newton.eval_fk(self.rigid_model, self.rigid_model.joint_q, self.rigid_model.joint_qd, self._rs0)
+            self._control = self.rigid_model.control()
+            self._pipeline = newton.CollisionPipeline(self.rigid_model)
+            self._contacts = self._pipeline.contacts()
+            wp.copy(self.state.body_q, self._rs0.body_q)
+            wp.copy(self.state.body_qd, self._rs0.body_qd)
+        self.frame = 0
+        self.time = 0.0
+        self.wall = 0.0
+
+    @property
+    def effects(self) -> dict[str, tuple[str, ...]]:
+        """The effects each particle solver runs (only what the scene's materials ask for)."""
+        return {name: s.active_effects for name, s in self.solvers.items()}
+
+    def _rigid_frame(self):
+        n = int(self.scene.settings["rigidSubsteps"])
+        h = self.dt / max(n, 1)
+        for _ in range(max(n, 1)):
+            self._rs0.clear_forces()
+            self._pipeline.collide(self._rs0, self._contacts)
+            self.rigid_solver.step(self._rs0, self._rs1, self._control, self._contacts, h)
+            self._rs0, self._rs1 = self._rs1, self._rs0
+
+    def step(self) -> dict:
+        """Advance one frame; returns per-solver ``stats()`` (reads the device)."""
+        t0 = time.perf_counter()
+        if self.rigid_solver is not None:
+            self._rigid_frame()
+        s_in, s_out = self.state, self._next
+        for s in self.solvers.values():
+            s.step(s_in, s_out, None, None, self.dt)
+            s_in = s_out
+        if self.rigid_solver is not None:
+            wp.copy(s_out.body_q, self._rs0.body_q)
+            wp.copy(s_out.body_qd, self._rs0.body_qd)
+        self.state, self._next = s_out, self.state
+        self.frame += 1
+        self.time += self.dt
+        stats = {name: s.stats() for name, s in self.solvers.items()}
+        self.wall += time.perf_counter() - t0
+        return stats
+
+    def nan_particles(self) -> int:
+        q = self.state.particle_q.numpy()
+        return int(np.count_nonzero(~np.all(np.isfinite(q), axis=1)))
