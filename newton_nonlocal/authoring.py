@@ -202,7 +202,7 @@ def sample_mesh_interior(v: np.ndarray, idx: np.ndarray, dx: float, xform, where
     """Cell-centred lattice points of spacing ``dx`` [m] inside the closed mesh ``(v, idx)`` (winding number),
     placed by ``xform``. Shared by the fluid and the elastic mesh helpers."""
     lo, hi = v.min(axis=0), v.max(axis=0)
-    counts = np.floor((hi - lo) / dx).astype(int)
+    counts = np.floor((hi - lo) / dx + 1e-6).astype(int)  # 0.2 / 0.05 is 3.99999...
     axes = [lo[a] + 0.5 * ((hi[a] - lo[a]) - counts[a] * dx) + (np.arange(max(counts[a], 0)) + 0.5) * dx for a in range(3)]
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     if len(pts) == 0:

@@ -94,7 +94,8 @@ def run(argv=None, *, prog="newton-nonlocal run") -> int:
     p.add_argument("--frames", type=int, default=None, help="frames to simulate (default: nonlocal:frames)")
     p.add_argument("--fps", type=float, default=None, help="frames per second (default: nonlocal:fps)")
     p.add_argument("--device", default=None, help="warp device (default: cuda if present, else cpu)")
-    p.add_argument("--save-every", type=int, default=1, help="save the output layer every N frames (default 1)")
+    p.add_argument("--save-every", type=int, default=None,
+                   help="save the output every N frames (default: adaptive, saving at most 10%% of the run time)")
     p.add_argument("--no-surface", action="store_true", help="do not export fluid surface meshes")
     p.add_argument("--preview", default=None, help="write a PNG preview of the last frame here")
     p.add_argument("--log", default=None, help="JSON log of per-frame solver stats (default: OUTPUT with .json)")
@@ -163,7 +164,7 @@ def run(argv=None, *, prog="newton-nonlocal run") -> int:
     if a.preview:
         q = runner.state.particle_q.numpy()
         _preview(a.preview, q, f"{os.path.basename(a.scene)}, t = {runner.time:.2f} s")
-    print(f"wrote {exporter.path} ({exporter.frames_written} time samples), {log_path}"
+    print(f"wrote {exporter.path} ({exporter.frames_written} time samples, {exporter.saves} saves), {log_path}"
           + (f", {a.preview}" if a.preview else "") + f"; {runner.frame} frames in {wall:.1f} s", flush=True)
     return status
 

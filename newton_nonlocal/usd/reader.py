@@ -105,7 +105,7 @@ class ImportedScene:
 # ----------------------------------------------------------------------------------------------------- helpers
 _SOLVER_OF_MODEL = {"fluid": "sph", "elastic": "pd", "cloth": "pd", "rod": "pd"}
 _NOT_RELEASED = {"plastic", "granular", "viscoelastic"}
-_BODY_TYPES = ("Points", "Mesh", "Cube", "Sphere", "BasisCurves")
+_BODY_TYPES = S.BODY_PRIM_TYPES
 
 
 def _snake(name: str) -> str:
@@ -140,7 +140,9 @@ def _get(prim, a: S.SchemaAttr, *, required: bool = False):
     if a.usd_type in ("float", "double"):
         if not isinstance(v, (int, float)) or not math.isfinite(float(v)):
             raise UsdSceneError(f"{prim.GetPath()}: {a.full_name} must be a finite number [{a.unit}], got {v!r}")
-        return float(v)
+        # float attributes come back as the nearest double of a float32: round to 7 digits so that an authored
+        # 0.05 m is 0.05 m in messages and computations
+        return float(f"{float(v):.7g}") if a.usd_type == "float" else float(v)
     if a.usd_type == "int":
         return int(v)
     if a.usd_type in ("vector3f", "float3"):

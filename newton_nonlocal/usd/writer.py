@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import os
+import time
 
 import numpy as np
 import warp as wp
@@ -83,23 +84,33 @@ class SceneExporter:
     - rigid bodies on their original prim paths (``xformOp:translate:sim``, ``xformOp:orient:sim``, authored scale
       kept), in their parent's frame.
 
-    The layer is saved every ``save_every`` frames (USD writes to a temporary file and renames it), so a run that is
-    interrupted leaves a valid file holding the frames saved so far.
+    The layer is saved as frames are written (USD writes a temporary file and renames it over the output), so a run
+    that is interrupted leaves a valid file holding the frames saved so far. A save rewrites the whole layer, so its
+    cost grows with the frames written: by default (``save_every=None``) a frame is saved when the time spent saving
+    so far is at most ``save_budget`` (10 %) of the time since the exporter was created, so early frames are saved
+    one by one and later ones in growing batches; ``save_every=N`` saves exactly every N frames instead.
 
     Args:
         scene: the :class:`~newton_nonlocal.usd.reader.ImportedScene`; ``runner``: its
             :class:`~newton_nonlocal.usd.runner.SceneRunner`.
         path: output ``.usda`` / ``.usdc`` / ``.usd`` file (folders are created).
-        save_every: frames between saves (1: after every frame).
+        save_every: frames between saves (1: after every frame); None: adaptive (see above).
+        save_budget: adaptive mode: largest share of the wall time spent saving.
         surface: export fluid surfaces (default: the scene's ``nonlocal:exportSurface``).
     """
 
-    def __init__(self, scene, runner, path: str, *, save_every: int = 1, surface: bool | None = None):
+    def __init__(self, scene, runner, path: str, *, save_every: int | None = None, save_budget: float = 0.1,
+                 surface: bool | None = None):
         from pxr import Sdf, Usd, UsdGeom
 
         self.scene, self.runner = scene, runner
         self.path = os.path.abspath(path)
-        self.save_every = max(int(save_every), 1)
+        self.save_every = None if save_every is None else max(int(save_every), 1)
+        self.save_budget = float(save_budget)
+        self._t_start = time.perf_counter()
+        self._t_saving = 0.0
+        self._unsaved = 0
+        self.saves = 0
         os.makedirs(os.path.dirname(self.path), exist_ok=True)
         src = scene.source
         if src is None:  # an in-memory stage: write it next to the output so that it can be sublayered
@@ -291,12 +302,26 @@ class SceneExporter:
                 r_op.Set(Gf.Quatd(tr.GetRotation().GetQuat()), t)
         self.stage.SetEndTimeCode(max(t, self.stage.GetEndTimeCode()))
         self.frames_written += 1
-        if self.frames_written % self.save_every == 0:
-            self.layer.Save()
+        self._unsaved += 1
+        if self.save_every is not None:
+            due = self._unsaved >= self.save_every
+        else:
+            due = self._t_saving <= self.save_budget * (time.perf_counter() - self._t_start)
+        if due:
+            self.save()
+
+    def save(self) -> None:
+        """Save the layer now (atomic replace of the output file)."""
+        t0 = time.perf_counter()
+        self.layer.Save()
+        self._t_saving += time.perf_counter() - t0
+        self._unsaved = 0
+        self.saves += 1
 
     def close(self) -> None:
-        """Save the layer (also called by ``with``)."""
-        self.layer.Save()
+        """Save what is not saved yet (also called by ``with``)."""
+        if self._unsaved or self.saves == 0:
+            self.save()
 
     def __enter__(self):
         return self
