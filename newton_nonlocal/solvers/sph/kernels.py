@@ -536,3 +536,15 @@ def min_wall_distance(
         if hit != 0 and d < dmin[i]:
             dmin[i] = d
             which[i] = shapes.ids[k]
+
+
+@wp.kernel
+def cavitate(active: wp.array[wp.int32], density: wp.array[float], material: wp.array[wp.int32],
+             mat_density: wp.array[float], threshold: float, s: wp.array[float]):
+    """A particle more than ``threshold`` below its rest density (spray, a fragmenting sheet) holds no tension:
+    s_i = max(s_i, 0). See SolverNonlocalSPH.Config.cavitation_threshold."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    if density[i] < (1.0 - threshold) * mat_density[material[i]] and s[i] < 0.0:
+        s[i] = 0.0

@@ -114,6 +114,10 @@ class _Pressure(Effect):
         s._x_ref = ctx.x
         self.cg.solve(self.rhs, self.s)
         self.launch(kernels.accumulate_iterations, dim=1, inputs=[self.cg.scalars, s._stats], device=dev)
+        if s.config.cavitation_threshold is not None:
+            self.launch(kernels.cavitate, dim=s._n,
+                        inputs=[s._active, s._density, s._material, s._mat_density, float(s.config.cavitation_threshold)],
+                        outputs=[self.s], device=dev)
         self.launch(
             kernels.apply_pressure,
             dim=s._n,
@@ -195,6 +199,12 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         """Accuracy knob: cap on CG iterations per substep."""
         density_feedback: float = 1.0
         """Fraction of the measured compression removed per substep (0: divergence-free projection only)."""
+        cavitation_threshold: float | None = 0.15
+        """A particle whose density is more than this fraction below rest (spray, a fragmenting sheet: the fluid is
+        no longer a continuum there) holds no tension: its pressure is clamped to >= 0 after the solve. Tension in
+        coherent fluid (density near rest) is kept, as the thesis requires. Without it (None), a splashing 3D dam
+        break pulls such particles apart at up to -280 kPa and shoots them out at 15-36 m/s (front speed ~5 m/s;
+        measured, docs/sph.md); with 0.15 the fastest particle stays at 5.5 m/s."""
         warm_start: bool = True
         """Start each pressure solve from the previous substep's pressure."""
         cfl: float = 0.4
@@ -225,6 +235,8 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
                 bad("max_pressure_iterations", "must be >= 1")
             if not (0.0 <= self.density_feedback <= 1.0):
                 bad("density_feedback", "must be in [0, 1]")
+            if self.cavitation_threshold is not None and not (0.0 < self.cavitation_threshold < 1.0):
+                bad("cavitation_threshold", "must be in (0, 1) (a relative under-density) or None")
             if not (0.0 < self.cfl <= 1.0):
                 bad("cfl", "must be in (0, 1]")
             if self.max_substeps < 1:
