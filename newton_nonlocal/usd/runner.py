@@ -51,7 +51,9 @@ class SceneRunner:
             self.solvers["sph"] = SolverNonlocalSPH(self.model, scene.sph_config)
         if scene.pd_config is not None:
             self.solvers["pd"] = SolverProjectivePeridynamics(self.model, scene.pd_config)
-        self.state, self._next = self.model.state(), self.model.state()
+        self.state = self.model.state()  # the particle solvers step it in place (one CUDA graph per frame)
+        self._graph = None
+        self.use_graph = self.device.is_cuda
         self.rigid_solver = None
         if scene.rigid_builder is not None:
             self.rigid_model = scene.rigid_builder.finalize(self.device)
@@ -87,19 +89,36 @@ class SceneRunner:
             self.rigid_solver.step(self._rs0, self._rs1, self._control, self._contacts, h)
             self._rs0, self._rs1 = self._rs1, self._rs0
 
+    def _particle_frame(self):
+        for s in self.solvers.values():
+            s.step(self.state, self.state, None, None, self.dt)
+
     def step(self) -> dict:
-        """Advance one frame; returns per-solver ``stats()`` (reads the device)."""
+        """Advance one frame; returns per-solver ``stats()`` (reads the device).
+
+        On CUDA the particle solvers' frame is captured once as a graph (their substep loops are device-side
+        ``capture_while``) and replayed; a capture failure falls back to plain launches with a warning.
+        """
         t0 = time.perf_counter()
         if self.rigid_solver is not None:
             self._rigid_frame()
-        s_in, s_out = self.state, self._next
-        for s in self.solvers.values():
-            s.step(s_in, s_out, None, None, self.dt)
-            s_in = s_out
-        if self.rigid_solver is not None:
-            wp.copy(s_out.body_q, self._rs0.body_q)
-            wp.copy(s_out.body_qd, self._rs0.body_qd)
-        self.state, self._next = s_out, self.state
+        if self.use_graph and self._graph is None:
+            try:
+                with wp.ScopedCapture(device=self.device) as cap:
+                    self._particle_frame()
+                self._graph = cap.graph
+            except Exception as e:  # noqa: BLE001 - report and run without a graph
+                import warnings
+
+                warnings.warn(f"SceneRunner: CUDA graph capture failed ({e}); stepping without a graph", stacklevel=2)
+                self.use_graph = False
+        if self._graph is not None:
+            wp.capture_launch(self._graph)
+        else:
+            self._particle_frame()
+        if self.rigid_solver is not None:  # the particles saw the start-of-frame poses; now the new ones
+            wp.copy(self.state.body_q, self._rs0.body_q)
+            wp.copy(self.state.body_qd, self._rs0.body_qd)
         self.frame += 1
         self.time += self.dt
         stats = {name: s.stats() for name, s in self.solvers.items()}
