@@ -392,10 +392,11 @@ def import_usd(source, builder=None, *, particle_budget: int | None = None, rigi
         if p.GetTypeName() not in _BODY_TYPES:
             raise UsdSceneError(f"{p.GetPath()}: NonlocalParticleBodyAPI applies to {', '.join(_BODY_TYPES)}, "
                                 f"not {p.GetTypeName() or 'a typeless prim'}")
-        for api in ("PhysicsRigidBodyAPI", "PhysicsCollisionAPI"):
-            if _has_api(p, api):
-                raise UsdSceneError(f"{p.GetPath()}: a particle body must not also have {api} (Newton would import it "
-                                    "as a rigid body); remove one of the two")
+        for api in p.GetAppliedSchemas():
+            if api in ("PhysicsRigidBodyAPI", "PhysicsCollisionAPI", "PhysicsMeshCollisionAPI") or \
+                    "Deformable" in api or api.startswith("NewtonPointsDeformable"):
+                raise UsdSceneError(f"{p.GetPath()}: a particle body must not also have {api} (Newton's importer "
+                                    "would claim the prim); remove one of the two")
         _check_unknown(p, S.BODY_ATTRS, "NonlocalParticleBodyAPI")
         if _get(p, _BODY["enabled"]):
             body_prims.append(p)
