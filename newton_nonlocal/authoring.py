@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 import warp as wp
 
+from .core.kernels import quat_to_matrix_np
 from .materials import FluidMaterial
 from .solvers.peridynamics.solver_projective_peridynamics import SolverProjectivePeridynamics
 from .solvers.sph.solver_nonlocal_sph import NAMESPACE, SolverNonlocalSPH
@@ -187,14 +188,7 @@ def _xform_points(pts: np.ndarray, xform) -> np.ndarray:
     if xform is None:
         return pts
     t = np.array(xform.p, dtype=np.float64)
-    qx, qy, qz, qw = (float(c) for c in xform.q)
-    R = np.array(
-        [
-            [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
-            [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
-            [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)],
-        ]
-    )
+    R = quat_to_matrix_np(xform.q)
     return pts @ R.T + t
 
 

@@ -58,6 +58,16 @@ def pair_weight(r: float, h: float, dim: int) -> float:
     return -r * cubic_kernel_derivative(r, h, dim)
 
 
+def quat_to_matrix_np(q) -> np.ndarray:
+    """Rotation matrix ``(3, 3)`` (column-vector convention) of a unit quaternion ``(x, y, z, w)`` (Warp order)."""
+    x, y, z, w = (float(c) for c in q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
 def pair_weight_np(r: np.ndarray, h: float, dim: int) -> np.ndarray:
     """NumPy twin of :func:`pair_weight` (float64)."""
     q = np.asarray(r, dtype=np.float64) / h

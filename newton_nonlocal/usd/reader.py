@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from ..core.kernels import quat_to_matrix_np
 from . import schema as S
 
 __all__ = ["ImportedScene", "ParticleBody", "UsdSceneError", "import_usd"]
@@ -233,15 +234,6 @@ def _sphere_mesh(radius: float, n_lat: int = 16, n_lon: int = 32):
     return np.asarray(v), np.asarray(tri, dtype=np.int64)
 
 
-def _quat_to_matrix(q) -> np.ndarray:
-    x, y, z, w = (float(c) for c in q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
 def _open_stage(source):
     from pxr import Sdf, Tf, Usd
 
@@ -432,7 +424,7 @@ def import_usd(source, builder=None, *, particle_budget: int | None = None, rigi
     path_body_map = dict(result.get("path_body_map", {}))
     stage_up = UsdGeom.GetStageUpAxis(stage)
     up_q = newton.math.quat_between_axes(newton.Axis.from_any(str(stage_up)), builder.up_axis)
-    R = _quat_to_matrix(up_q)
+    R = quat_to_matrix_np(up_q)
     rigid_builder = None
     if builder.body_count > 0 and settings["rigidSolver"] != "none":
         rigid_builder = copy.deepcopy(builder)

@@ -9,6 +9,8 @@ import time
 import numpy as np
 import warp as wp
 
+from ..core.kernels import quat_to_matrix_np
+
 __all__ = ["ParticleUsdWriter", "SceneExporter"]
 
 
@@ -291,7 +293,7 @@ class SceneExporter:
                 p = np.asarray(bq[body, :3], dtype=np.float64)
                 x, y, z, w = (float(c) for c in bq[body, 3:])
                 M = np.eye(4)
-                M[:3, :3] = _rot(x, y, z, w).T  # row-vector convention
+                M[:3, :3] = quat_to_matrix_np((x, y, z, w)).T  # row-vector convention
                 M[3, :3] = p
                 S4 = np.eye(4)
                 S4[:3, :3] = self._Rinv.T  # undo Newton's up-axis rotation
@@ -329,10 +331,3 @@ class SceneExporter:
     def __exit__(self, *exc):
         self.close()
 
-
-def _rot(x, y, z, w) -> np.ndarray:
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
