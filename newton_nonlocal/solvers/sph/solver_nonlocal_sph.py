@@ -200,9 +200,11 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         density_feedback: float = 1.0
         """Fraction of the measured compression removed per substep (0: divergence-free projection only)."""
         cavitation_threshold: float | None = 0.15
-        """A particle whose density is more than this fraction below rest (spray, a fragmenting sheet: the fluid is
-        no longer a continuum there) holds no tension: its pressure is clamped to >= 0 after the solve. Tension in
-        coherent fluid (density near rest) is kept, as the thesis requires. Without it (None), a splashing 3D dam
+        """A particle whose density estimate is more than this fraction below rest (spray, a fragmenting sheet: the
+        fluid is no longer a continuum there; also the outermost free-surface layer, whose kernel sum the air cuts
+        and whose pressure the air Dirichlet condition holds near 0 anyway) holds no tension: its pressure is
+        clamped to >= 0 after the solve. Tension in coherent fluid (density near rest) is kept, as the thesis
+        requires; the one-step hydrostatic check is unchanged to all digits. Without it (None), a splashing 3D dam
         break pulls such particles apart at up to -280 kPa and shoots them out at 15-36 m/s (front speed ~5 m/s;
         measured, docs/sph.md); with 0.15 the fastest particle stays at 5.5 m/s."""
         warm_start: bool = True
