@@ -40,8 +40,8 @@ import newton_nonlocal as nn  # noqa: E402
 from newton_nonlocal.scenes import cantilever, elastica_reference  # noqa: E402
 
 
-def frequency(b: float, beta: float, cfl: float, iterations: int) -> dict:
-    c = cantilever(b=b, gravity=False, deviatoric_fraction=beta)
+def frequency(b: float, beta: float, cfl: float, iterations: int, cells: int = 4) -> dict:
+    c = cantilever(b=b, gravity=False, deviatoric_fraction=beta, cells_across=cells)
     m = c.builder.finalize("cpu")
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(
         solver="cg", iterations=iterations, max_displacement=0.0))
@@ -62,12 +62,12 @@ def frequency(b: float, beta: float, cfl: float, iterations: int) -> dict:
         prev = z
     wall = time.perf_counter() - t0
     ratio = T1 / (2.0 * (cross[1] - cross[0])) if len(cross) == 2 else float("nan")
-    return {"case": "frequency", "b": b, "deviatoric_fraction": beta, "cfl": cfl, "iterations": iterations,
-            "f_over_f1": ratio, "wall_s": wall}
+    return {"case": "frequency", "b": b, "cells_across": cells, "deviatoric_fraction": beta, "cfl": cfl,
+            "iterations": iterations, "f_over_f1": ratio, "wall_s": wall}
 
 
-def static(b: float, beta: float, periods: float, iterations: int) -> dict:
-    c = cantilever(b=b, deviatoric_fraction=beta)
+def static(b: float, beta: float, periods: float, iterations: int, cells: int = 4) -> dict:
+    c = cantilever(b=b, deviatoric_fraction=beta, cells_across=cells)
     m = c.builder.finalize("cpu")
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(
         solver="cg", iterations=iterations, drag=2.0 * c.omega1, max_displacement=0.0))
@@ -82,7 +82,8 @@ def static(b: float, beta: float, periods: float, iterations: int) -> dict:
         if k % max(n // 10, 1) == 0 or k == n - 1:
             hist.append(c.tip_deflection(st.particle_q.numpy())[0])
     ref = elastica_reference("self_weight").get(b, (float("nan"),))[0]
-    return {"case": "static", "b": b, "deviatoric_fraction": beta, "cfl": 1.0, "iterations": iterations,
+    return {"case": "static", "b": b, "cells_across": cells, "deviatoric_fraction": beta, "cfl": 1.0,
+            "iterations": iterations,
             "periods": periods, "v_over_L": hist[-1],
             "elastica": ref, "v_over_L_history": hist, "still_growing": bool(hist[-1] > hist[-2] * 1.005),
             "wall_s": time.perf_counter() - t0}
@@ -97,16 +98,17 @@ def main():
     ap.add_argument("--static", action="store_true")
     ap.add_argument("--periods", type=float, default=2.5)
     ap.add_argument("--out", default="out/benchmarks")
+    ap.add_argument("--cells", type=int, default=4, help="particles across the section (4: 1,328 particles)")
     ap.add_argument("--docs", action="store_true")
     a = ap.parse_args()
     wp.config.log_level = wp.LOG_WARNING
     rows = []
     for beta in a.betas:
-        r = frequency(a.b, beta, a.cfl, a.iterations)
+        r = frequency(a.b, beta, a.cfl, a.iterations, a.cells)
         print(f"frequency beta={beta:.3f}: f/f1 = {r['f_over_f1']:.4f} ({r['wall_s']:.0f} s)", flush=True)
         rows.append(r)
         if a.static:
-            r = static(a.b, beta, a.periods, a.iterations)
+            r = static(a.b, beta, a.periods, a.iterations, a.cells)
             print(f"static beta={beta:.3f}: v/L = {r['v_over_L']:.4f} (elastica {r['elastica']:.4f}), "
                   f"still growing: {r['still_growing']} ({r['wall_s']:.0f} s)", flush=True)
             rows.append(r)
@@ -114,7 +116,8 @@ def main():
                        ("f_over_f1", "f/f1", ".4f"), ("v_over_L", "v/L", ".4f"), ("wall_s", "wall s", ".0f")])
     out = Path(a.out)
     write_json(out / "pd_cantilever.json", {"machine": machine_info(), "rows": rows})
-    cols = ["case", "b", "deviatoric_fraction", "cfl", "iterations", "f_over_f1", "periods", "v_over_L", "elastica",
+    cols = ["case", "b", "cells_across", "deviatoric_fraction", "cfl", "iterations", "f_over_f1", "periods",
+            "v_over_L", "elastica",
             "still_growing", "wall_s"]
     write_csv(out / "pd_cantilever.csv", rows, cols)
     if a.docs:
