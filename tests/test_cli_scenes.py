@@ -102,3 +102,23 @@ def test_export_killed_mid_run_reopens_with_the_frames_written(tmp_path):
     assert samples[0] == 0.0 and samples[-1] >= end and len(samples) >= end + 1
     for t in range(int(end) + 1):
         assert np.all(np.isfinite(np.array(attr.Get(float(t)))))
+
+
+def test_dam_break_water_pushes_the_crates():
+    """Two-way coupling through the player: the crates of the bundled dam break are pushed toward the far wall
+    once the surge reaches them (x = 1.3 m at ~0.5 s), and the coupled flow stays bounded (no particle faster than
+    twice the front speed scale 2 sqrt(g H) = 4.9 m/s). Coarse (spacing 8 cm) so that it runs in seconds."""
+    from newton_nonlocal.usd import SceneRunner, import_usd
+
+    scene = import_usd(os.path.join(SCENES, "dam_break.usda"), spacing_scale=2.0)
+    runner = SceneRunner(scene, "cpu")
+    assert "body_reaction" in runner.effects["sph"]
+    x0 = runner.state.body_q.numpy()[:, 0].copy()
+    vmax = 0.0
+    for _ in range(30):
+        runner.step()
+        vmax = max(vmax, float(np.max(np.linalg.norm(runner.state.particle_qd.numpy(), axis=1))))
+    x1 = runner.state.body_q.numpy()[:, 0]
+    assert np.all(x1 > x0 + 0.03), f"crates at {x1} (from {x0})"
+    assert np.all(x1 < 1.6)  # the far wall's inner face
+    assert vmax < 2.0 * 2.0 * np.sqrt(9.81 * 0.6)

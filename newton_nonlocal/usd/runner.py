@@ -3,13 +3,15 @@
 
 One frame (``1 / fps`` s):
 
-1. the rigid solver (``nonlocal:rigidSolver``) advances the bodies on a model that holds no particles (so it never
-   integrates ours), with Newton's collision pipeline, ``rigidSubsteps`` substeps;
-2. the particle solvers step, in order ``sph`` then ``pd``, each only on its own particles, seeing the bodies at
-   their start-of-frame pose and twist as moving solids;
+1. the particle solvers step, in order ``sph`` then ``pd``, each only on its own particles, seeing the bodies at
+   their start-of-frame pose as moving solids; the fluid hands back its push on every dynamic body
+   (``SolverNonlocalSPH.collect_body_wrenches``; with the default implicit coupling the pressure solve already
+   let the bodies yield);
+2. the rigid solver (``nonlocal:rigidSolver``) advances the bodies on a model that holds no particles (so it never
+   integrates ours), with Newton's collision pipeline, ``rigidSubsteps`` substeps, the fluid's wrench applied;
 3. the new body poses are copied into the particle state.
 
-Particles do not push the bodies back yet (two-way coupling is planned); bodies push particles.
+Peridynamic bodies do not push rigid bodies back yet; fluids do.
 """
 
 from __future__ import annotations
@@ -67,6 +69,7 @@ class SceneRunner:
             self._rs0, self._rs1 = self.rigid_model.state(), self.rigid_model.state()
             newton.eval_fk(self.rigid_model, self.rigid_model.joint_q, self.rigid_model.joint_qd, self._rs0)
             self._control = self.rigid_model.control()
+            self._wrench = wp.zeros(self.rigid_model.body_count, dtype=wp.spatial_vector, device=self.device)
             self._pipeline = newton.CollisionPipeline(self.rigid_model)
             self._contacts = self._pipeline.contacts()
             wp.copy(self.state.body_q, self._rs0.body_q)
@@ -85,6 +88,7 @@ class SceneRunner:
         h = self.dt / max(n, 1)
         for _ in range(max(n, 1)):
             self._rs0.clear_forces()
+            wp.copy(self._rs0.body_f, self._wrench)
             self._pipeline.collide(self._rs0, self._contacts)
             self.rigid_solver.step(self._rs0, self._rs1, self._control, self._contacts, h)
             self._rs0, self._rs1 = self._rs1, self._rs0
@@ -92,6 +96,11 @@ class SceneRunner:
     def _particle_frame(self):
         for s in self.solvers.values():
             s.step(self.state, self.state, None, None, self.dt)
+        if self.rigid_solver is not None:
+            self._wrench.zero_()
+            sph = self.solvers.get("sph")
+            if sph is not None:
+                sph.collect_body_wrenches(self._wrench)
 
     def step(self) -> dict:
         """Advance one frame; returns per-solver ``stats()`` (reads the device).
@@ -100,8 +109,6 @@ class SceneRunner:
         ``capture_while``) and replayed; a capture failure falls back to plain launches with a warning.
         """
         t0 = time.perf_counter()
-        if self.rigid_solver is not None:
-            self._rigid_frame()
         if self.use_graph and self._graph is None:
             try:
                 with wp.ScopedCapture(device=self.device) as cap:
@@ -117,6 +124,7 @@ class SceneRunner:
         else:
             self._particle_frame()
         if self.rigid_solver is not None:  # the particles saw the start-of-frame poses; now the new ones
+            self._rigid_frame()
             wp.copy(self.state.body_q, self._rs0.body_q)
             wp.copy(self.state.body_qd, self._rs0.body_qd)
         self.frame += 1

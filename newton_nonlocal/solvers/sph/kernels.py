@@ -248,6 +248,39 @@ def compute_weights(
     wp.atomic_max(stats, 5, err)
 
 
+@wp.func
+def solid_gradient_sum(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int, S_b: wp.vec3, A_b: float,
+                       a_i: float) -> wp.vec3:
+    """Missing gradient sum T of the solid pairs of a particle at ``xi`` (fluid sums ``S_b``, ``A_b``).
+
+    Solid pairs are ghosts that mirror the fluid velocity about the solid's normal velocity, so the normal
+    flux of a solid pair is 2 (v_i - v_s) . n (with the factor 2 a hydrostatic column is consistent with
+    the compact Laplacian). T is exact where no air is missing (T = S_b, from sum_all w n / r = 0, eq. 91);
+    where air is missing too, the wall tables blend in. Shared by the divergence and the body reaction.
+    """
+    C = wp.vec3(0.0)
+    for k in range(shapes.count):
+        hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
+        if hit != 0:
+            C += table_lookup(proto.table, dist, proto.h)[2] * n
+    phi = wp.clamp(a_i / wp.max(proto.A0 - A_b, 0.1 * proto.A0), 0.0, 1.0)
+    return (1.0 - phi) * S_b + phi * C
+
+
+@wp.func
+def solid_pair_weight(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int, T: wp.vec3, n: wp.vec3,
+                      dist: float) -> float:
+    """Share e_k of the solid pairs' gradient sum ``T`` that belongs to the solid with normal ``n`` at ``dist``:
+    T is split over the nearby solids by their normals, so corners are neither counted twice nor missed."""
+    ck = table_lookup(proto.table, dist, proto.h)[2]
+    share = float(0.0)
+    for l in range(shapes.count):
+        hl, dl, nl, vl = shape_query(shapes, l, xi, wi, proto.h, proto.eps)
+        if hl != 0:
+            share += table_lookup(proto.table, dl, proto.h)[2] * wp.abs(wp.dot(nl, n))
+    return wp.max(wp.dot(T, n), 0.0) * ck / wp.max(share, 1.0e-20)
+
+
 @wp.kernel
 def compute_rhs(
     x: wp.array[wp.vec3],
@@ -300,29 +333,12 @@ def compute_rhs(
         A_b += w / (r * r)
     ah = alpha_hat[i]
     wi = world[i]
-    # Solid pairs: ghosts that mirror the fluid velocity about the solid's normal velocity, so the normal
-    # flux of a solid pair is 2 (v_i - v_s) . n (with the factor 2 a hydrostatic column is consistent with
-    # the compact Laplacian). The missing gradient sum T of the solid pairs is exact where no air is missing
-    # (T = S_b, from sum_all w n / r = 0, eq. 91); it is split over the nearby solids by their normals, so
-    # corners are neither counted twice nor missed. Where air is missing too, the wall tables blend in.
     if shapes.count > 0:
-        C = wp.vec3(0.0)
+        T = solid_gradient_sum(shapes, proto, xi, wi, S_b, A_b, a_air[i])
         for k in range(shapes.count):
             hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
             if hit != 0:
-                C += table_lookup(proto.table, dist, proto.h)[2] * n
-        phi = wp.clamp(a_air[i] / wp.max(proto.A0 - A_b, 0.1 * proto.A0), 0.0, 1.0)
-        T = (1.0 - phi) * S_b + phi * C
-        for k in range(shapes.count):
-            hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
-            if hit != 0:
-                ck = table_lookup(proto.table, dist, proto.h)[2]
-                share = float(0.0)
-                for l in range(shapes.count):
-                    hl, dl, nl, vl = shape_query(shapes, l, xi, wi, proto.h, proto.eps)
-                    if hl != 0:
-                        share += table_lookup(proto.table, dl, proto.h)[2] * wp.abs(wp.dot(nl, n))
-                e_k = wp.max(wp.dot(T, n), 0.0) * ck / wp.max(share, 1.0e-20)
+                e_k = solid_pair_weight(shapes, proto, xi, wi, T, n, dist)
                 div += 2.0 * e_k * wp.dot(vi - vs, n) / ah
     diag += 1.0e-6 * proto.A0 * bi  # regularises fluid pockets without any free surface
     rho0 = mat_density[material[i]]
@@ -548,3 +564,225 @@ def cavitate(active: wp.array[wp.int32], density: wp.array[float], material: wp.
         return
     if density[i] < (1.0 - threshold) * mat_density[material[i]] and s[i] < 0.0:
         s[i] = 0.0
+
+
+@wp.kernel
+def add_wrench(impulse: wp.array[wp.spatial_vector], timer: wp.array[float], body_f: wp.array[wp.spatial_vector]):
+    """body_f += impulse / (frame dt): the mean wrench of the last step."""
+    b = wp.tid()
+    body_f[b] = body_f[b] + impulse[b] / timer[2]
+
+
+# ----------------------------------------------------------------------------- two-way coupling with bodies
+@wp.func
+def _inv_inertia_world(body_q: wp.transform, inv_inertia: wp.mat33) -> wp.mat33:
+    R = wp.quat_to_matrix(wp.transform_get_rotation(body_q))
+    return R * inv_inertia * wp.transpose(R)
+
+
+@wp.func
+def _rxf(rn: wp.vec3, n: wp.vec3, f: wp.vec3) -> wp.vec3:
+    """Torque r x f of a force f = c n along the wall normal, from rn = r x n: r x (c n) = c rn."""
+    return wp.dot(f, n) * rn
+
+
+@wp.kernel
+def coupling_setup(
+    x: wp.array[wp.vec3],
+    nbr: wp.array[wp.int32],
+    nbr_n: wp.array[wp.int32],
+    capacity: int,
+    active: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    shapes: ShapeSet,
+    proto: Prototype,
+    alpha_hat: wp.array[float],
+    a_air: wp.array[float],
+    body_inv_mass: wp.array[float],
+    material: wp.array[wp.int32],
+    mat_density: wp.array[float],
+    gravity: wp.array[wp.vec3],
+    area_scale: float,
+    timer: wp.array[float],
+    # outputs
+    cb: wp.array[wp.int32],
+    cn: wp.array[wp.vec3],
+    crn: wp.array[wp.vec3],
+    cw: wp.array[wp.vec2],
+    impulse: wp.array[wp.spatial_vector],
+    j0: wp.array[wp.spatial_vector],
+):
+    """Per particle: the dynamic body whose solid pairs carry the most weight (``cb``, -1: none), the wall normal
+    ``cn``, ``crn = r x n`` about the body's centre of mass, ``cw = (2 e / alpha_hat, a)`` with the wall area the
+    particle stands for, ``a = area_scale e`` (``area_scale = dx^(dim-1) / G``, G the planar-wall e summed over
+    the lattice layers, so a planar wall's areas add up to its area).
+
+    The particle pushes on that body with its pressure at the wall, p_w = p_i - rho0 d (g . n) (hydrostatic
+    extrapolation over its distance d, as Adami et al. 2012 do for boundary particles): force -p_w a n at the
+    wall point. The part that does not depend on the unknown pressure, rho0 d (g . n) a n, is added here to the
+    step's ``impulse`` and to ``j0`` (applied to the body's proxy before the right-hand side sees it); the part
+    -p_i a n enters the solve (:func:`coupling_matvec_add`) and :func:`coupling_impulse`."""
+    i = wp.tid()
+    cb[i] = -1
+    if active[i] == 0:
+        return
+    xi = x[i]
+    wi = world[i]
+    S_b = wp.vec3(0.0)
+    A_b = float(0.0)
+    for k in range(nbr_n[i]):
+        j = nbr[i * capacity + k]
+        d = x[j] - xi
+        r = wp.length(d)
+        w = pair_weight(r, proto.h, proto.dim)
+        S_b += w / (r * r) * d
+        A_b += w / (r * r)
+    T = solid_gradient_sum(shapes, proto, xi, wi, S_b, A_b, a_air[i])
+    best = float(0.0)
+    best_d = float(0.0)
+    for k in range(shapes.count):
+        hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
+        if hit == 0:
+            continue
+        b = shapes.body[shapes.ids[k]]
+        if b < 0:
+            continue
+        if body_inv_mass[b] <= 0.0:
+            continue
+        e_k = solid_pair_weight(shapes, proto, xi, wi, T, n, dist)
+        if e_k > best:
+            best = e_k
+            best_d = dist
+            com = wp.transform_point(shapes.body_q[b], shapes.body_com[b])
+            cb[i] = b
+            cn[i] = n
+            crn[i] = wp.cross(xi - dist * n - com, n)
+    b = cb[i]
+    if b >= 0:
+        a = area_scale * best
+        cw[i] = wp.vec2(2.0 * best / alpha_hat[i], a)
+        g = gravity[wp.max(wi, 0)]
+        f0 = (mat_density[material[i]] * best_d * wp.dot(g, cn[i]) * a * timer[1]) * cn[i]
+        J = wp.spatial_vector(f0, _rxf(crn[i], cn[i], f0))
+        wp.atomic_add(impulse, b, J)
+        wp.atomic_add(j0, b, J)
+
+
+@wp.kernel
+def coupling_diag(cb: wp.array[wp.int32], crn: wp.array[wp.vec3], cw: wp.array[wp.vec2],
+                  body_inv_mass: wp.array[float], body_inv_inertia: wp.array[wp.mat33], shapes: ShapeSet,
+                  diag_inv: wp.array[float]):
+    """The body term's diagonal added to the Jacobi preconditioner."""
+    i = wp.tid()
+    b = cb[i]
+    if b < 0:
+        return
+    c = cw[i]
+    Iw = _inv_inertia_world(shapes.body_q[b], body_inv_inertia[b])
+    kii = c[0] * c[1] * (body_inv_mass[b] + wp.dot(crn[i], Iw * crn[i]))
+    diag_inv[i] = 1.0 / (1.0 / diag_inv[i] + kii)
+
+
+@wp.kernel
+def coupling_impulse(pressure: wp.array[float], cb: wp.array[wp.int32], cn: wp.array[wp.vec3],
+                     crn: wp.array[wp.vec3], cw: wp.array[wp.vec2], timer: wp.array[float],
+                     impulse: wp.array[wp.spatial_vector], sub_impulse: wp.array[wp.spatial_vector]):
+    """The pressure part of the push, -p_i a n over the substep, into the step's and the substep's impulse."""
+    i = wp.tid()
+    b = cb[i]
+    if b < 0:
+        return
+    c = -pressure[i] * cw[i][1] * timer[1]
+    J = wp.spatial_vector(c * cn[i], c * crn[i])
+    wp.atomic_add(impulse, b, J)
+    wp.atomic_add(sub_impulse, b, J)
+
+
+@wp.kernel
+def coupling_reduce(s: wp.array[float], cb: wp.array[wp.int32], cn: wp.array[wp.vec3], crn: wp.array[wp.vec3],
+                    cw: wp.array[wp.vec2], Y: wp.array[wp.spatial_vector]):
+    """Y_b = (sum_j s_j a_j n_j, sum_j s_j a_j (r_j x n_j)) over the particles coupled to body b."""
+    i = wp.tid()
+    b = cb[i]
+    if b < 0:
+        return
+    a = cw[i][1] * s[i]
+    wp.atomic_add(Y, b, wp.spatial_vector(a * cn[i], a * crn[i]))
+
+
+@wp.kernel
+def coupling_matvec_add(Y: wp.array[wp.spatial_vector], cb: wp.array[wp.int32], cn: wp.array[wp.vec3],
+                        crn: wp.array[wp.vec3], cw: wp.array[wp.vec2], body_inv_mass: wp.array[float],
+                        body_inv_inertia: wp.array[wp.mat33], shapes: ShapeSet, alpha: float, z: wp.array[float]):
+    """z += alpha K s: the body yields to the pressure in the same solve (implicit added mass):
+    (K s)_i = (2 e_i / alpha_hat_i) [n_i . Y_lin / M + (r_i x n_i) . I^-1 Y_ang], symmetric positive
+    semi-definite up to alpha_hat_j / alpha_0."""
+    i = wp.tid()
+    b = cb[i]
+    if b < 0:
+        return
+    Yb = Y[b]
+    Iw = _inv_inertia_world(shapes.body_q[b], body_inv_inertia[b])
+    yl = wp.spatial_top(Yb)
+    ya = wp.spatial_bottom(Yb)
+    z[i] = z[i] + alpha * cw[i][0] * (body_inv_mass[b] * wp.dot(cn[i], yl) + wp.dot(crn[i], Iw * ya))
+
+
+@wp.kernel
+def proxy_other_accel(qd_now: wp.array[wp.spatial_vector], qd_prev: wp.array[wp.spatial_vector],
+                      impulse_prev: wp.array[wp.spatial_vector], step_prev: wp.array[float],
+                      body_q: wp.array[wp.transform], body_inv_mass: wp.array[float],
+                      body_inv_inertia: wp.array[wp.mat33], body_world: wp.array[wp.int32],
+                      gravity: wp.array[wp.vec3], accel: wp.array[wp.spatial_vector]):
+    """The acceleration of each dynamic body by everything but the fluid (gravity, contacts, joints, drives),
+    estimated from the last step: the body's actual change of twist minus the fluid's impulse, over that step.
+    Before any history (``step_prev[0] <= 0``): gravity. A body resting on the floor or held by a joint then stays
+    put in the fluid's eyes; a floating or falling one keeps gravity."""
+    b = wp.tid()
+    if body_inv_mass[b] <= 0.0:
+        accel[b] = wp.spatial_vector()
+        return
+    h = step_prev[0]
+    if h <= 0.0:
+        accel[b] = wp.spatial_vector(gravity[wp.max(body_world[b], 0)], wp.vec3(0.0))
+        return
+    R = wp.quat_to_matrix(wp.transform_get_rotation(body_q[b]))
+    Iw = R * body_inv_inertia[b] * wp.transpose(R)
+    J = impulse_prev[b]
+    dv = qd_now[b] - qd_prev[b]
+    accel[b] = wp.spatial_vector((wp.spatial_top(dv) - body_inv_mass[b] * wp.spatial_top(J)) / h,
+                                 (wp.spatial_bottom(dv) - Iw * wp.spatial_bottom(J)) / h)
+
+
+@wp.kernel
+def proxy_accelerate(accel: wp.array[wp.spatial_vector], timer: wp.array[float], qd: wp.array[wp.spatial_vector]):
+    """Within a step the fluid sees each dynamic body moving with a proxy twist: the other forces over the substep."""
+    b = wp.tid()
+    qd[b] = qd[b] + timer[1] * accel[b]
+
+
+@wp.kernel
+def remember_step(qd_now: wp.array[wp.spatial_vector], impulse: wp.array[wp.spatial_vector],
+                  timer: wp.array[float], qd_prev: wp.array[wp.spatial_vector],
+                  impulse_prev: wp.array[wp.spatial_vector], step_prev: wp.array[float]):
+    """End of a step: keep the twist it started from, its impulse and its length for the next estimate."""
+    b = wp.tid()
+    qd_prev[b] = qd_now[b]
+    impulse_prev[b] = impulse[b]
+    if b == 0:
+        step_prev[0] = timer[2]
+
+
+@wp.kernel
+def proxy_impulse(body_inv_mass: wp.array[float], body_inv_inertia: wp.array[wp.mat33], shapes: ShapeSet,
+                  impulse: wp.array[wp.spatial_vector], qd: wp.array[wp.spatial_vector]):
+    """... and the fluid's impulse of the substep (then zeroed): v += J / M, w += I^-1 L."""
+    b = wp.tid()
+    J = impulse[b]
+    impulse[b] = wp.spatial_vector()
+    if body_inv_mass[b] <= 0.0:
+        return
+    Iw = _inv_inertia_world(shapes.body_q[b], body_inv_inertia[b])
+    v = qd[b]
+    qd[b] = wp.spatial_vector(wp.spatial_top(v) + body_inv_mass[b] * wp.spatial_top(J),
+                              wp.spatial_bottom(v) + Iw * wp.spatial_bottom(J))

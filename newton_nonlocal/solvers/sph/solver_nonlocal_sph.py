@@ -75,6 +75,7 @@ class _Pressure(Effect):
         self.s = wp.zeros(n, dtype=float, device=dev)
         cfg = solver.config
         self.atol = cfg.density_tolerance * math.sqrt(max(solver.fluid_count, 1)) / cfg.dimension
+        self.coupling = None  # the body_reaction effect, when the fluid pushes dynamic bodies
         self.cg = PCG(n, dev, self._matvec, self.diag_inv, self.atol, cfg.max_pressure_iterations,
                       launch=solver.pipeline.launcher(self.name), rtol=cfg.relative_tolerance,
                       floor=1.0e-3 * self.atol)
@@ -89,6 +90,8 @@ class _Pressure(Effect):
                     float(alpha), float(beta)],
             device=s.device,
         )
+        if self.coupling is not None:
+            self.coupling.matvec_add(x, z, alpha)
 
     def apply(self, ctx):
         s = self.solver
@@ -102,6 +105,9 @@ class _Pressure(Effect):
             outputs=[self.alpha_hat, self.a_air, self.b_inv, s._density, s._stats],
             device=dev,
         )
+        if self.coupling is not None:
+            s._x_ref = ctx.x
+            self.coupling.pre_rhs(self)
         self.launch(
             kernels.compute_rhs,
             dim=s._n,
@@ -112,6 +118,8 @@ class _Pressure(Effect):
             device=dev,
         )
         s._x_ref = ctx.x
+        if self.coupling is not None:
+            self.coupling.pre_solve(self)
         self.cg.solve(self.rhs, self.s)
         self.launch(kernels.accumulate_iterations, dim=1, inputs=[self.cg.scalars, s._stats], device=dev)
         if s.config.cavitation_threshold is not None:
@@ -126,6 +134,102 @@ class _Pressure(Effect):
             outputs=[ctx.v, s._pressure],
             device=dev,
         )
+
+
+class _BodyReaction(Effect):
+    """Two-way coupling with dynamic bodies (enabled only if a shape the fluid collides with belongs to a body with
+    mass).
+
+    Within a step each dynamic body moves, as the fluid sees it, with a proxy twist that starts at the body's
+    ``body_qd``, gains the acceleration of the other forces on it every substep (gravity, contacts, joints: estimated
+    from the last step, the body's actual change of twist minus the fluid's impulse; gravity before any history)
+    and the fluid's pressure impulse after every solve; its pose stays at the start of the step. The pressure solve includes the body's response (implicit added mass: a light body
+    yields instead of being kicked), so the coupling stays stable for bodies lighter than the fluid they displace.
+    The impulse of the whole step is handed to the rigid solver by :meth:`SolverNonlocalSPH.collect_body_wrenches`;
+    a rigid solver that applies it over the same step ends the step at the proxy twist (no other contacts).
+    """
+
+    name = "body_reaction"
+
+    def __init__(self, solver, implicit: bool):
+        super().__init__(solver)
+        self.implicit = implicit
+        dev = solver.device
+        nb = max(solver.model.body_count, 1)
+        n = solver._n
+        self.impulse = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
+        self.sub_impulse = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
+        self.proxy_qd = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
+        self.Y = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
+        self.accel = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)  # other forces / mass (estimated)
+        self.qd_prev = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
+        self.impulse_prev = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
+        self.step_prev = wp.zeros(1, dtype=float, device=dev)
+        self.qd_start = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
+        self.cb = wp.full(n, -1, dtype=wp.int32, device=dev)
+        self.cn = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.crn = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.cw = wp.zeros(n, dtype=wp.vec2, device=dev)
+        dx, dim = solver.spacing, solver.config.dimension
+        t = solver._proto_table_np
+        ds = np.linspace(0.0, solver.h, len(t))
+        G = float(sum(np.interp((k + 0.5) * dx, ds, t[:, 2], right=0.0) for k in range(int(solver.h / dx) + 2)))
+        self.area_scale = dx ** (dim - 1) / G
+
+    def pre_rhs(self, pressure):
+        """After the weights, before the right-hand side sees the bodies' velocities: the other forces of the
+        substep and the pressure-independent part of the fluid's push on the proxies; per-particle coupling data."""
+        s = self.solver
+        m = s.model
+        nl = s.neighbors
+        if self.implicit:
+            self.launch(kernels.proxy_accelerate, dim=m.body_count, inputs=[self.accel, s._timer],
+                        outputs=[self.proxy_qd], device=s.device)
+        self.launch(kernels.coupling_setup, dim=s._n,
+                    inputs=[s._x_ref, nl.nbr, nl.n, nl.capacity, s._active, s._world, s._shapes, s._proto,
+                            pressure.alpha_hat, pressure.a_air, m.body_inv_mass, s._material, s._mat_density,
+                            m.gravity, self.area_scale, s._timer],
+                    outputs=[self.cb, self.cn, self.crn, self.cw, self.impulse, self.sub_impulse], device=s.device)
+        self._to_proxy()
+
+    def pre_solve(self, pressure):
+        """After the right-hand side: the body term of the Jacobi preconditioner."""
+        if not self.implicit:
+            return
+        s = self.solver
+        m = s.model
+        self.launch(kernels.coupling_diag, dim=s._n,
+                    inputs=[self.cb, self.crn, self.cw, m.body_inv_mass, m.body_inv_inertia, s._shapes],
+                    outputs=[pressure.diag_inv], device=s.device)
+
+    def _to_proxy(self):
+        s = self.solver
+        m = s.model
+        if not self.implicit:
+            self.sub_impulse.zero_()
+            return
+        self.launch(kernels.proxy_impulse, dim=m.body_count,
+                    inputs=[m.body_inv_mass, m.body_inv_inertia, s._shapes, self.sub_impulse],
+                    outputs=[self.proxy_qd], device=s.device)
+
+    def matvec_add(self, x, z, alpha):
+        if not self.implicit:
+            return
+        s = self.solver
+        m = s.model
+        self.Y.zero_()
+        self.launch(kernels.coupling_reduce, dim=s._n, inputs=[x, self.cb, self.cn, self.crn, self.cw],
+                    outputs=[self.Y], device=s.device)
+        self.launch(kernels.coupling_matvec_add, dim=s._n,
+                    inputs=[self.Y, self.cb, self.cn, self.crn, self.cw, m.body_inv_mass, m.body_inv_inertia,
+                            s._shapes, float(alpha)], outputs=[z], device=s.device)
+
+    def apply(self, ctx):
+        s = self.solver
+        self.launch(kernels.coupling_impulse, dim=s._n,
+                    inputs=[s._pressure, self.cb, self.cn, self.crn, self.cw, s._timer],
+                    outputs=[self.impulse, self.sub_impulse], device=s.device)
+        self._to_proxy()
 
 
 class _Advect(Effect):
@@ -215,6 +319,13 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         """Cap on substeps per step; at the cap the remaining frame time is split evenly (reported)."""
         boundary_clearance: float = 0.5
         """Distance, in spacings, that particle centres keep from solid surfaces."""
+        body_coupling: str = "implicit"
+        """How the fluid pushes dynamic bodies (effect ``body_reaction``; see :meth:`collect_body_wrenches`):
+        ``"implicit"``: within the step the pressure solve lets each body yield as a free body of its own mass and
+        inertia (implicit added mass; stable for bodies lighter than the fluid they displace); ``"explicit"``:
+        bodies are held at their twist during the step and only the reaction is handed back (the lagged loop of
+        Newton's MPM coupling example; right for bodies held by joints, unstable for light free bodies);
+        ``"none"``: bodies push the fluid, the fluid does not push back."""
         max_neighbors: int | None = None
         """Neighbour list capacity per particle (default 64 in 3D, 24 in 2D); overflow is reported (48 overflowed
         in a splashing 3D dam break at support_ratio 2.2: up to 54 neighbours, see docs/benchmarks.md)."""
@@ -245,6 +356,8 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
                 bad("max_substeps", "must be >= 1")
             if not (0.0 < self.boundary_clearance <= 1.0):
                 bad("boundary_clearance", "must be in (0, 1] spacings")
+            if self.body_coupling not in ("implicit", "explicit", "none"):
+                bad("body_coupling", "must be 'implicit', 'explicit' or 'none'")
             if self.max_neighbors is not None and self.max_neighbors < 4:
                 bad("max_neighbors", "must be >= 4")
 
@@ -332,6 +445,7 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         proto.h, proto.dx, proto.dim = h, dx, cfg.dimension
         proto.alpha0, proto.A0, proto.w0 = alpha0, A0, w0
         proto.table = wp.array(table.astype(np.float32), dtype=wp.vec4, device=dev)
+        self._proto_table_np = table
         proto.eps = 0.01 * dx
         self._proto = proto
         self._shapes, self._shape_ids = build_shape_set(model, solver_name="SolverNonlocalSPH")
@@ -365,8 +479,37 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         if np.any(mat_visc[used] > 0.0):
             self.pipeline.add(_Viscosity(self))
         self.pipeline.add(_Pressure(self))
+        if cfg.body_coupling != "none" and self._dynamic_bodies(model):
+            self.pipeline.get("pressure").coupling = self.pipeline.add(_BodyReaction(self, cfg.body_coupling == "implicit"))
         self.pipeline.add(_Advect(self))
         self._check_clear_of_solids(model.particle_q, model.body_q)
+
+    def _dynamic_bodies(self, model) -> bool:
+        """True when a shape the fluid collides with belongs to a body with mass (it can be pushed)."""
+        if model.body_count == 0 or self._shapes.count == 0:
+            return False
+        ids = self._shape_ids if self._shape_ids is not None else []
+        body = model.shape_body.numpy()
+        mass = model.body_mass.numpy()
+        return any(body[int(k)] >= 0 and mass[body[int(k)]] > 0.0 for k in ids)
+
+    def collect_body_wrenches(self, body_f: wp.array | None = None) -> wp.array | None:
+        """The fluid's push on each dynamic body over the last :meth:`step`, as a wrench [N, N m] (world frame,
+        torque about the body's centre of mass) averaged over the step: added into ``body_f`` (``(body_count,)``
+        ``spatial_vector``, e.g. the rigid solver's ``state.body_f``) and returned. Device-side (capturable).
+
+        Returns None (and adds nothing) when the scene has no dynamic body the fluid touches (the
+        ``body_reaction`` effect is then not in :attr:`active_effects`). The coupling is lagged: the rigid solver
+        applies the wrench of the fluid step before.
+        """
+        eff = self.pipeline.get("body_reaction")
+        if eff is None:
+            return None
+        if body_f is None:
+            body_f = wp.zeros(self.model.body_count, dtype=wp.spatial_vector, device=self.device)
+        wp.launch(kernels.add_wrench, dim=self.model.body_count, inputs=[eff.impulse, self._timer], outputs=[body_f],
+                  device=self.device)
+        return body_f
 
     def _check_clear_of_solids(self, x, body_q):
         if self._shapes.count == 0:
@@ -420,11 +563,27 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
                 wp.copy(state_out.body_qd, state_in.body_qd)
         self._bind_bodies(state_in.body_q, state_in.body_qd)
         self._stats.zero_()
+        eff = self.pipeline.get("body_reaction")
+        if eff is not None:
+            eff.impulse.zero_()
+            eff.sub_impulse.zero_()
+            wp.copy(eff.proxy_qd, state_in.body_qd)
+            wp.copy(eff.qd_start, state_in.body_qd)
+            m = self.model
+            wp.launch(kernels.proxy_other_accel, dim=m.body_count,
+                      inputs=[state_in.body_qd, eff.qd_prev, eff.impulse_prev, eff.step_prev, state_in.body_q,
+                              m.body_inv_mass, m.body_inv_inertia, m.body_world, m.gravity],
+                      outputs=[eff.accel], device=dev)
+            self._bind_bodies(state_in.body_q, eff.proxy_qd)
         self.pipeline.launch("step", kernels.init_frame, dim=1, inputs=[float(dt), self._timer, self._counters],
                              device=dev)
         self._continue.fill_(1)
         ctx = _Ctx(state_out.particle_q, state_out.particle_qd, state_in.particle_f)
         wp.capture_while(self._continue, self._substep, ctx=ctx)
+        if eff is not None:
+            wp.launch(kernels.remember_step, dim=self.model.body_count,
+                      inputs=[eff.qd_start, eff.impulse, self._timer],
+                      outputs=[eff.qd_prev, eff.impulse_prev, eff.step_prev], device=dev)
         ns = getattr(state_out, NAMESPACE, None)
         if ns is not None:
             if hasattr(ns, "density"):
