@@ -107,18 +107,20 @@ def test_export_killed_mid_run_reopens_with_the_frames_written(tmp_path):
 def test_dam_break_water_pushes_the_crates():
     """Two-way coupling through the player: the crates of the bundled dam break are pushed toward the far wall
     once the surge reaches them (x = 1.3 m at ~0.5 s), and the coupled flow stays bounded (no particle faster than
-    twice the front speed scale 2 sqrt(g H) = 4.9 m/s). Coarse (spacing 8 cm) so that it runs in seconds."""
+    twice the front speed scale 2 sqrt(g H) = 4.9 m/s). At the scene's spacing (4 cm; measured: crates at x = 1.54 /
+    1.55 m after 25 frames, fastest particle 6.2 m/s). At 8 cm the light crates are kicked back out (explicit
+    coupling of light bodies, docs/sph.md)."""
     from newton_nonlocal.usd import SceneRunner, import_usd
 
-    scene = import_usd(os.path.join(SCENES, "dam_break.usda"), spacing_scale=2.0)
+    scene = import_usd(os.path.join(SCENES, "dam_break.usda"))
     runner = SceneRunner(scene, "cpu")
     assert "body_reaction" in runner.effects["sph"]
     x0 = runner.state.body_q.numpy()[:, 0].copy()
     vmax = 0.0
-    for _ in range(30):
+    for _ in range(25):
         runner.step()
         vmax = max(vmax, float(np.max(np.linalg.norm(runner.state.particle_qd.numpy(), axis=1))))
     x1 = runner.state.body_q.numpy()[:, 0]
-    assert np.all(x1 > x0 + 0.03), f"crates at {x1} (from {x0})"
+    assert np.all(x1 > x0 + 0.15), f"crates at {x1} (from {x0})"
     assert np.all(x1 < 1.6)  # the far wall's inner face
     assert vmax < 2.0 * 2.0 * np.sqrt(9.81 * 0.6)

@@ -669,13 +669,15 @@ def coupling_setup(
 
 
 @wp.kernel
-def coupling_diag(cb: wp.array[wp.int32], crn: wp.array[wp.vec3], cw: wp.array[wp.vec2],
+def coupling_diag(cb: wp.array[wp.int32], crn: wp.array[wp.vec3], cw: wp.array[wp.vec2], free: wp.array[wp.int32],
                   body_inv_mass: wp.array[float], body_inv_inertia: wp.array[wp.mat33], shapes: ShapeSet,
                   diag_inv: wp.array[float]):
     """The body term's diagonal added to the Jacobi preconditioner."""
     i = wp.tid()
     b = cb[i]
     if b < 0:
+        return
+    if free[b] == 0:
         return
     c = cw[i]
     Iw = _inv_inertia_world(shapes.body_q[b], body_inv_inertia[b])
@@ -700,11 +702,13 @@ def coupling_impulse(pressure: wp.array[float], cb: wp.array[wp.int32], cn: wp.a
 
 @wp.kernel
 def coupling_reduce(s: wp.array[float], cb: wp.array[wp.int32], cn: wp.array[wp.vec3], crn: wp.array[wp.vec3],
-                    cw: wp.array[wp.vec2], Y: wp.array[wp.spatial_vector]):
-    """Y_b = (sum_j s_j a_j n_j, sum_j s_j a_j (r_j x n_j)) over the particles coupled to body b."""
+                    cw: wp.array[wp.vec2], free: wp.array[wp.int32], Y: wp.array[wp.spatial_vector]):
+    """Y_b = (sum_j s_j a_j n_j, sum_j s_j a_j (r_j x n_j)) over the particles coupled to free body b."""
     i = wp.tid()
     b = cb[i]
     if b < 0:
+        return
+    if free[b] == 0:
         return
     a = cw[i][1] * s[i]
     wp.atomic_add(Y, b, wp.spatial_vector(a * cn[i], a * crn[i]))
@@ -712,14 +716,17 @@ def coupling_reduce(s: wp.array[float], cb: wp.array[wp.int32], cn: wp.array[wp.
 
 @wp.kernel
 def coupling_matvec_add(Y: wp.array[wp.spatial_vector], cb: wp.array[wp.int32], cn: wp.array[wp.vec3],
-                        crn: wp.array[wp.vec3], cw: wp.array[wp.vec2], body_inv_mass: wp.array[float],
-                        body_inv_inertia: wp.array[wp.mat33], shapes: ShapeSet, alpha: float, z: wp.array[float]):
+                        crn: wp.array[wp.vec3], cw: wp.array[wp.vec2], free: wp.array[wp.int32],
+                        body_inv_mass: wp.array[float], body_inv_inertia: wp.array[wp.mat33], shapes: ShapeSet,
+                        alpha: float, z: wp.array[float]):
     """z += alpha K s: the body yields to the pressure in the same solve (implicit added mass):
     (K s)_i = (2 e_i / alpha_hat_i) [n_i . Y_lin / M + (r_i x n_i) . I^-1 Y_ang], symmetric positive
     semi-definite up to alpha_hat_j / alpha_0."""
     i = wp.tid()
     b = cb[i]
     if b < 0:
+        return
+    if free[b] == 0:
         return
     Yb = Y[b]
     Iw = _inv_inertia_world(shapes.body_q[b], body_inv_inertia[b])
@@ -733,32 +740,43 @@ def proxy_other_accel(qd_now: wp.array[wp.spatial_vector], qd_prev: wp.array[wp.
                       impulse_prev: wp.array[wp.spatial_vector], step_prev: wp.array[float],
                       body_q: wp.array[wp.transform], body_inv_mass: wp.array[float],
                       body_inv_inertia: wp.array[wp.mat33], body_world: wp.array[wp.int32],
-                      gravity: wp.array[wp.vec3], accel: wp.array[wp.spatial_vector]):
+                      gravity: wp.array[wp.vec3], accel: wp.array[wp.spatial_vector], free: wp.array[wp.int32]):
     """The acceleration of each dynamic body by everything but the fluid (gravity, contacts, joints, drives),
     estimated from the last step: the body's actual change of twist minus the fluid's impulse, over that step.
     Before any history (``step_prev[0] <= 0``): gravity. A body resting on the floor or held by a joint then stays
     put in the fluid's eyes; a floating or falling one keeps gravity."""
     b = wp.tid()
+    free[b] = 0
     if body_inv_mass[b] <= 0.0:
         accel[b] = wp.spatial_vector()
         return
+    g = gravity[wp.max(body_world[b], 0)]
     h = step_prev[0]
     if h <= 0.0:
-        accel[b] = wp.spatial_vector(gravity[wp.max(body_world[b], 0)], wp.vec3(0.0))
+        accel[b] = wp.spatial_vector(g, wp.vec3(0.0))
+        free[b] = 1
         return
     R = wp.quat_to_matrix(wp.transform_get_rotation(body_q[b]))
     Iw = R * body_inv_inertia[b] * wp.transpose(R)
     J = impulse_prev[b]
     dv = qd_now[b] - qd_prev[b]
-    accel[b] = wp.spatial_vector((wp.spatial_top(dv) - body_inv_mass[b] * wp.spatial_top(J)) / h,
-                                 (wp.spatial_bottom(dv) - Iw * wp.spatial_bottom(J)) / h)
+    al = (wp.spatial_top(dv) - body_inv_mass[b] * wp.spatial_top(J)) / h
+    aa = (wp.spatial_bottom(dv) - Iw * wp.spatial_bottom(J)) / h
+    accel[b] = wp.spatial_vector(al, aa)
+    # free: nothing but gravity acted on it (a floating or falling body): it yields inside the solve. A body that
+    # rests on something, is jammed or held by a joint is coupled explicitly (the implicit proxy knows nothing of
+    # its contacts: crates jammed against a wall blew up that way, measured on the bundled dam break).
+    if wp.length(al - g) <= 0.25 * wp.length(g) + 1.0e-3:
+        free[b] = 1
 
 
 @wp.kernel
-def proxy_accelerate(accel: wp.array[wp.spatial_vector], timer: wp.array[float], qd: wp.array[wp.spatial_vector]):
-    """Within a step the fluid sees each dynamic body moving with a proxy twist: the other forces over the substep."""
+def proxy_accelerate(accel: wp.array[wp.spatial_vector], free: wp.array[wp.int32], timer: wp.array[float],
+                     qd: wp.array[wp.spatial_vector]):
+    """Within a step the fluid sees each free body moving with a proxy twist: the other forces over the substep."""
     b = wp.tid()
-    qd[b] = qd[b] + timer[1] * accel[b]
+    if free[b] != 0:
+        qd[b] = qd[b] + timer[1] * accel[b]
 
 
 @wp.kernel
@@ -775,12 +793,12 @@ def remember_step(qd_now: wp.array[wp.spatial_vector], impulse: wp.array[wp.spat
 
 @wp.kernel
 def proxy_impulse(body_inv_mass: wp.array[float], body_inv_inertia: wp.array[wp.mat33], shapes: ShapeSet,
-                  impulse: wp.array[wp.spatial_vector], qd: wp.array[wp.spatial_vector]):
+                  free: wp.array[wp.int32], impulse: wp.array[wp.spatial_vector], qd: wp.array[wp.spatial_vector]):
     """... and the fluid's impulse of the substep (then zeroed): v += J / M, w += I^-1 L."""
     b = wp.tid()
     J = impulse[b]
     impulse[b] = wp.spatial_vector()
-    if body_inv_mass[b] <= 0.0:
+    if body_inv_mass[b] <= 0.0 or free[b] == 0:
         return
     Iw = _inv_inertia_world(shapes.body_q[b], body_inv_inertia[b])
     v = qd[b]

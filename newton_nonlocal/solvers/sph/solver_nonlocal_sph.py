@@ -162,6 +162,8 @@ class _BodyReaction(Effect):
         self.proxy_qd = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
         self.Y = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
         self.accel = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)  # other forces / mass (estimated)
+        # 1: the body yields inside the solve (implicit mode and nothing but gravity acted on it last step)
+        self.free = wp.zeros(nb, dtype=wp.int32, device=dev)
         self.qd_prev = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
         self.impulse_prev = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
         self.step_prev = wp.zeros(1, dtype=float, device=dev)
@@ -183,7 +185,7 @@ class _BodyReaction(Effect):
         m = s.model
         nl = s.neighbors
         if self.implicit:
-            self.launch(kernels.proxy_accelerate, dim=m.body_count, inputs=[self.accel, s._timer],
+            self.launch(kernels.proxy_accelerate, dim=m.body_count, inputs=[self.accel, self.free, s._timer],
                         outputs=[self.proxy_qd], device=s.device)
         self.launch(kernels.coupling_setup, dim=s._n,
                     inputs=[s._x_ref, nl.nbr, nl.n, nl.capacity, s._active, s._world, s._shapes, s._proto,
@@ -199,7 +201,7 @@ class _BodyReaction(Effect):
         s = self.solver
         m = s.model
         self.launch(kernels.coupling_diag, dim=s._n,
-                    inputs=[self.cb, self.crn, self.cw, m.body_inv_mass, m.body_inv_inertia, s._shapes],
+                    inputs=[self.cb, self.crn, self.cw, self.free, m.body_inv_mass, m.body_inv_inertia, s._shapes],
                     outputs=[pressure.diag_inv], device=s.device)
 
     def _to_proxy(self):
@@ -209,7 +211,7 @@ class _BodyReaction(Effect):
             self.sub_impulse.zero_()
             return
         self.launch(kernels.proxy_impulse, dim=m.body_count,
-                    inputs=[m.body_inv_mass, m.body_inv_inertia, s._shapes, self.sub_impulse],
+                    inputs=[m.body_inv_mass, m.body_inv_inertia, s._shapes, self.free, self.sub_impulse],
                     outputs=[self.proxy_qd], device=s.device)
 
     def matvec_add(self, x, z, alpha):
@@ -218,11 +220,11 @@ class _BodyReaction(Effect):
         s = self.solver
         m = s.model
         self.Y.zero_()
-        self.launch(kernels.coupling_reduce, dim=s._n, inputs=[x, self.cb, self.cn, self.crn, self.cw],
+        self.launch(kernels.coupling_reduce, dim=s._n, inputs=[x, self.cb, self.cn, self.crn, self.cw, self.free],
                     outputs=[self.Y], device=s.device)
         self.launch(kernels.coupling_matvec_add, dim=s._n,
-                    inputs=[self.Y, self.cb, self.cn, self.crn, self.cw, m.body_inv_mass, m.body_inv_inertia,
-                            s._shapes, float(alpha)], outputs=[z], device=s.device)
+                    inputs=[self.Y, self.cb, self.cn, self.crn, self.cw, self.free, m.body_inv_mass,
+                            m.body_inv_inertia, s._shapes, float(alpha)], outputs=[z], device=s.device)
 
     def apply(self, ctx):
         s = self.solver
@@ -319,13 +321,15 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         """Cap on substeps per step; at the cap the remaining frame time is split evenly (reported)."""
         boundary_clearance: float = 0.5
         """Distance, in spacings, that particle centres keep from solid surfaces."""
-        body_coupling: str = "implicit"
+        body_coupling: str = "explicit"
         """How the fluid pushes dynamic bodies (effect ``body_reaction``; see :meth:`collect_body_wrenches`):
-        ``"implicit"``: within the step the pressure solve lets each body yield as a free body of its own mass and
-        inertia (implicit added mass; stable for bodies lighter than the fluid they displace); ``"explicit"``:
-        bodies are held at their twist during the step and only the reaction is handed back (the lagged loop of
-        Newton's MPM coupling example; right for bodies held by joints, unstable for light free bodies);
-        ``"none"``: bodies push the fluid, the fluid does not push back."""
+        ``"explicit"`` (default): bodies are held at their twist during the step and the reaction is handed back
+        (the lagged loop of Newton's MPM coupling example); right for bodies that rest on something, are pressed
+        against walls or held by joints; a light free body (lighter than the fluid it displaces) is kicked out
+        (measured: a 4 kg box hit by a 40 kg blob reached 12 m/s). ``"implicit"`` (experimental): a body on which
+        nothing but gravity acted in the last step yields inside the pressure solve (implicit added mass): stable
+        for free floating and falling bodies, but crates jammed against a wall in the bundled dam break were
+        thrown out after ~1.5 s. ``"none"``: bodies push the fluid, the fluid does not push back."""
         max_neighbors: int | None = None
         """Neighbour list capacity per particle (default 64 in 3D, 24 in 2D); overflow is reported (48 overflowed
         in a splashing 3D dam break at support_ratio 2.2: up to 54 neighbours, see docs/benchmarks.md)."""
@@ -573,7 +577,7 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
             wp.launch(kernels.proxy_other_accel, dim=m.body_count,
                       inputs=[state_in.body_qd, eff.qd_prev, eff.impulse_prev, eff.step_prev, state_in.body_q,
                               m.body_inv_mass, m.body_inv_inertia, m.body_world, m.gravity],
-                      outputs=[eff.accel], device=dev)
+                      outputs=[eff.accel, eff.free], device=dev)
             self._bind_bodies(state_in.body_q, eff.proxy_qd)
         self.pipeline.launch("step", kernels.init_frame, dim=1, inputs=[float(dt), self._timer, self._counters],
                              device=dev)
