@@ -52,7 +52,7 @@ def frequency(b: float, beta: float, cfl: float, iterations: int, cells: int = 4
     T1 = 2.0 * math.pi / c.omega1
     t, prev, cross = 0.0, 0.0, []
     t0 = time.perf_counter()
-    while t < 1.3 * T1 and len(cross) < 2:
+    while t < 3.0 * T1 and len(cross) < 2:
         s.step(st, s1, None, None, dt)
         st, s1 = s1, st
         t += dt
