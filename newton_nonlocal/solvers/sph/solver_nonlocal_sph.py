@@ -138,15 +138,15 @@ class _Pressure(Effect):
 
 class _BodyReaction(Effect):
     """Two-way coupling with dynamic bodies (enabled only if a shape the fluid collides with belongs to a body with
-    mass).
+    mass; ``Config.body_coupling``).
 
-    Within a step each dynamic body moves, as the fluid sees it, with a proxy twist that starts at the body's
-    ``body_qd``, gains the acceleration of the other forces on it every substep (gravity, contacts, joints: estimated
-    from the last step, the body's actual change of twist minus the fluid's impulse; gravity before any history)
-    and the fluid's pressure impulse after every solve; its pose stays at the start of the step. The pressure solve includes the body's response (implicit added mass: a light body
-    yields instead of being kicked), so the coupling stays stable for bodies lighter than the fluid they displace.
-    The impulse of the whole step is handed to the rigid solver by :meth:`SolverNonlocalSPH.collect_body_wrenches`;
-    a rigid solver that applies it over the same step ends the step at the proxy twist (no other contacts).
+    Every substep the fluid's push on each body (wall pressure over wall area) is summed into the step's impulse,
+    handed to the rigid solver by :meth:`SolverNonlocalSPH.collect_body_wrenches`. In the explicit mode (default)
+    the bodies keep their twist during the step. In the implicit mode a body on which only gravity acted in the
+    last step moves, as the fluid sees it, with a proxy twist: it starts at ``body_qd``, gains the acceleration of
+    the other forces every substep (estimated from the last step) and the fluid's impulse after every solve, and
+    the pressure solve includes the body's response (implicit added mass: a light body yields instead of being
+    kicked). Poses stay at the start of the step.
     """
 
     name = "body_reaction"
