@@ -9,7 +9,8 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
 1. ``accuracy_cost.py``: SolverNonlocalSPH, one Config knob at a time, 2D Koshizuka & Oka dam break (card 1a)
    and a one-step hydrostatic check;
 2. ``pd_convergence.py --docs``: SolverProjectivePeridynamics global solvers and accuracy knobs on a beam;
-3. ``pd_cantilever.py --docs``: card 10, first bending frequency for three deviatoric fractions;
+3. ``pd_cantilever.py``: card 10, first bending frequency for three deviatoric fractions
+   (``docs/data/pd_cantilever_frequency.csv``; the static sag, ~30 min more, is ``pd_cantilever.py --static --docs``);
 4. ``peers_side_by_side.py --case A``: SPlisHSPlasH DFSPH at the same set-up (skipped, and said so, when
    ``pysplishsplash`` is not installed).
 
@@ -54,7 +55,10 @@ def run_studies(out: Path) -> list[str]:
     shutil.copy(out / "accuracy_cost.png", IMG / "accuracy_cost.png")
     log.append(f"accuracy_cost.py: {w:.0f} s")
     log.append(f"pd_convergence.py --docs: {_run('pd_convergence.py', ['--docs'], out):.0f} s")
-    log.append(f"pd_cantilever.py --docs: {_run('pd_cantilever.py', ['--docs'], out):.0f} s")
+    # frequency only (the static sag takes ~30 min more: pd_cantilever.py --static --docs writes pd_cantilever.csv)
+    w = _run("pd_cantilever.py", [], out)
+    shutil.copy(out / "pd_cantilever.csv", DATA / "pd_cantilever_frequency.csv")
+    log.append(f"pd_cantilever.py (frequency): {w:.0f} s")
     if importlib.util.find_spec("pysplishsplash") is not None:
         w = _run("peers_side_by_side.py", ["--case", "A"], out)
         log.append(f"peers_side_by_side.py --case A: {w:.0f} s")
