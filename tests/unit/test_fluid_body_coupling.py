@@ -139,3 +139,52 @@ def test_coupling_runs_only_with_dynamic_bodies():
     assert "body_reaction" not in nn.SolverNonlocalSPH(m2, nn.SolverNonlocalSPH.Config(body_coupling="none")).active_effects
     with pytest.raises(ValueError, match="body_coupling"):
         nn.SolverNonlocalSPH.Config(body_coupling="two-way").validate()
+
+
+@pytest.mark.xfail(strict=True, reason="card 9 (a): the draft holds ~5 % for 0.1 s, then the tank's own unrest "
+                   "(docs/sph.md, 'What does not work yet' 1) lifts the box out (draft -0.7 at 0.3 s, measured)")
+def test_floating_box_settles_at_archimedes_draft():
+    """Card 9 (a): flat box B/H = 3, rho_b = rho_w / 2, released at its draft d = H/2 in a 1 m x 0.3 m tank,
+    dx = 1 cm; implicit coupling, SemiImplicit rigid solver; mean draft over 0.15-0.3 s within 2 %."""
+    dx, W, D = 0.01, 1.0, 0.3
+    B, Hb, rb = 0.15, 0.05, 500.0
+    draft = rb / RHO_W * Hb
+    zc = D - draft + 0.5 * Hb
+
+    def builder(fluid):
+        b = newton.ModelBuilder()
+        body = b.add_body(xform=wp.transform((0.5 * W, 0.0, zc), wp.quat_identity()))
+        b.add_shape_box(body, hx=0.5 * B, hy=0.5, hz=0.5 * Hb, cfg=newton.ModelBuilder.ShapeConfig(density=rb))
+        if fluid:
+            ax = (np.arange(int(round(W / dx))) + 0.5) * dx
+            az = (np.arange(int(round(D / dx))) + 0.5) * dx
+            X, Z = np.meshgrid(ax, az, indexing="ij")
+            out = (np.abs(X - 0.5 * W) > 0.5 * B + 0.25 * dx) | (np.abs(Z - zc) > 0.5 * Hb + 0.25 * dx)
+            nn.add_fluid_particles(b, np.stack([X[out], np.zeros(out.sum()), Z[out]], 1), spacing=dx,
+                                   material=nn.FluidMaterial(viscosity=1e-3), dimension=2)
+            b.add_ground_plane()
+            for c in ((-0.05, 0.0, D), (W + 0.05, 0.0, D)):
+                b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=0.05, hy=0.5, hz=D)
+        return b
+
+    mf, mr = builder(True).finalize("cpu"), builder(False).finalize("cpu")
+    sph = nn.SolverNonlocalSPH(mf, nn.SolverNonlocalSPH.Config(dimension=2, body_coupling="implicit"))
+    rig = newton.solvers.SolverSemiImplicit(mr)
+    sf, rs0, rs1, ctrl = mf.state(), mr.state(), mr.state(), mr.control()
+    w = wp.zeros(1, dtype=wp.spatial_vector, device="cpu")
+    drafts = []
+    frame = 0.01
+    for k in range(30):
+        sph.step(sf, sf, None, None, frame)
+        w.zero_()
+        sph.collect_body_wrenches(w)
+        for _ in range(4):
+            rs0.clear_forces()
+            wp.copy(rs0.body_f, w)
+            rig.step(rs0, rs1, ctrl, None, frame / 4)
+            rs0, rs1 = rs1, rs0
+        wp.copy(sf.body_q, rs0.body_q)
+        wp.copy(sf.body_qd, rs0.body_qd)
+        if k >= 15:
+            drafts.append(D - float(rs0.body_q.numpy()[0, 2]) + 0.5 * Hb)
+    assert np.mean(drafts) == pytest.approx(draft, rel=0.02)
