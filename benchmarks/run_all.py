@@ -11,7 +11,8 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
 2. ``pd_convergence.py --docs``: SolverProjectivePeridynamics global solvers and accuracy knobs on a beam;
 3. ``pd_cantilever.py``: card 10, first bending frequency for three deviatoric fractions
    (``docs/data/pd_cantilever_frequency.csv``; the static sag, ~30 min more, is ``pd_cantilever.py --static --docs``);
-4. ``peers_side_by_side.py --case A``: SPlisHSPlasH DFSPH at the same set-up (skipped, and said so, when
+4. ``effect_cost.py``: what each optional SolverNonlocalSPH effect costs and whether the costs add up;
+5. ``peers_side_by_side.py --case A``: SPlisHSPlasH DFSPH at the same set-up (skipped, and said so, when
    ``pysplishsplash`` is not installed).
 
 Then ``docs/accuracy-cost.md`` is written from the CSV files in ``docs/data``: one table per study with the Pareto
@@ -59,6 +60,10 @@ def run_studies(out: Path) -> list[str]:
     w = _run("pd_cantilever.py", [], out)
     shutil.copy(out / "pd_cantilever.csv", DATA / "pd_cantilever_frequency.csv")
     log.append(f"pd_cantilever.py (frequency): {w:.0f} s")
+    w = _run("effect_cost.py", [], out)
+    shutil.copy(out / "effect_cost.csv", DATA / "effect_cost.csv")
+    shutil.copy(out / "effect_cost.png", IMG / "effect_cost.png")
+    log.append(f"effect_cost.py: {w:.0f} s")
     if importlib.util.find_spec("pysplishsplash") is not None:
         w = _run("peers_side_by_side.py", ["--case", "A"], out)
         log.append(f"peers_side_by_side.py --case A: {w:.0f} s")

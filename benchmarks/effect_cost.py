@@ -1,0 +1,111 @@
+# SPDX-License-Identifier: Apache-2.0
+"""What each optional effect of SolverNonlocalSPH costs, and whether costs add up (effects on demand).
+
+The bundled 3D dam break (``examples/scenes/dam_break.usda``: 2,250 particles, two crates) is run four ways, the
+optional effects switched by the scene's own inputs, never by hidden flags:
+
+- bare: inviscid water, crates as pushed-only bodies (``body_coupling="none"``): forces, pressure, advect;
+- +viscosity: water's 1 mPa s;
+- +body_reaction: the fluid pushes the crates back (explicit coupling);
+- both: what the bundled scene runs.
+
+Each variant runs ``--frames`` frames of 1/30 s after one warm-up frame (kernel compilation excluded), on the same
+machine in one process, and reports wall time per frame, substeps, CG iterations and the launches per frame of
+each effect (the pipeline's counters). "Additive" compares ``both`` with ``bare + (viscosity - bare) +
+(body_reaction - bare)``; the flows differ once the crates move, so per-substep costs are the fair comparison.
+
+    python3 benchmarks/effect_cost.py [--frames 20] [--device cpu] [--out out/benchmarks]
+
+Writes ``effect_cost.json`` / ``.csv`` / ``.png`` under ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import warp as wp
+
+from _common import REPO_ROOT, machine_info, print_table, write_csv, write_json
+
+SCENE = REPO_ROOT / "examples" / "scenes" / "dam_break.usda"
+
+
+def run(variant: str, frames: int, device: str) -> dict:
+    from newton_nonlocal.usd import SceneRunner, import_usd
+
+    from pxr import Usd
+
+    coupling = "explicit" if variant in ("+body_reaction", "both") else "none"
+    stage = Usd.Stage.Open(str(SCENE))
+    if variant in ("bare", "+body_reaction"):  # inviscid water (in memory only): the viscosity effect is not built
+        stage.GetSessionLayer()  # edits below go to the session layer, the file is not touched
+        stage.SetEditTarget(stage.GetSessionLayer())
+        stage.GetPrimAtPath("/World/Looks/Water").GetAttribute("nonlocal:viscosity").Set(0.0)
+    scene = import_usd(stage, sph_config={"body_coupling": coupling})
+    runner = SceneRunner(scene, device)
+    sph = runner.solvers["sph"]
+    runner.step()  # warm-up: compilation
+    sph.pipeline.launch_counts.clear()
+    sub = it = 0
+    wp.synchronize()
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        st = runner.step()["sph"]
+        sub += st["substeps"]
+        it += st["pressure_iterations"]
+    wp.synchronize()
+    wall = time.perf_counter() - t0
+    launches = {k: v / frames for k, v in sph.pipeline.launch_counts.items()}
+    return {"variant": variant, "effects": " ".join(sph.active_effects), "frames": frames,
+            "wall_ms_per_frame": 1e3 * wall / frames, "substeps_per_frame": sub / frames,
+            "cg_iterations_per_frame": it / frames, "ms_per_substep": 1e3 * wall / max(sub, 1),
+            "launches_per_frame": launches}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--out", default=str(REPO_ROOT / "out" / "benchmarks"))
+    a = ap.parse_args(argv)
+    wp.config.log_level = wp.LOG_WARNING
+    rows = [run(v, a.frames, a.device) for v in ("bare", "+viscosity", "+body_reaction", "both")]
+    by = {r["variant"]: r for r in rows}
+    bare = by["bare"]["ms_per_substep"]
+    pred = bare + (by["+viscosity"]["ms_per_substep"] - bare) + (by["+body_reaction"]["ms_per_substep"] - bare)
+    for r in rows:
+        r["extra_ms_per_substep"] = r["ms_per_substep"] - bare
+    print_table(rows, [("variant", "variant", "s"), ("effects", "effects", "s"),
+                       ("wall_ms_per_frame", "ms/frame", ".1f"), ("substeps_per_frame", "substeps", ".1f"),
+                       ("cg_iterations_per_frame", "CG it", ".0f"), ("ms_per_substep", "ms/substep", ".2f"),
+                       ("extra_ms_per_substep", "+ms/substep", ".2f")])
+    both = by["both"]["ms_per_substep"]
+    print(f"additivity: both = {both:.2f} ms/substep, bare + sum of the two effects' own costs = {pred:.2f} "
+          f"({100 * (both / pred - 1):+.1f} %)")
+    out = Path(a.out)
+    write_json(out / "effect_cost.json", {"machine": machine_info(), "device": a.device, "rows": rows,
+                                          "additivity": {"both": both, "predicted": pred}})
+    write_csv(out / "effect_cost.csv", rows, ["variant", "effects", "frames", "wall_ms_per_frame",
+                                              "substeps_per_frame", "cg_iterations_per_frame", "ms_per_substep",
+                                              "extra_ms_per_substep"])
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.4))
+    ax.bar([r["variant"] for r in rows], [r["ms_per_substep"] for r in rows], color=["0.6", "C0", "C1", "C2"])
+    ax.axhline(pred, ls="--", c="k", lw=0.8, label="bare + both effects' own costs")
+    ax.set_ylabel(f"wall ms per substep ({a.device})")
+    ax.set_title("SolverNonlocalSPH effects on demand, 3D dam break (2,250 particles)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "effect_cost.png", dpi=120)
+    plt.close(fig)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
