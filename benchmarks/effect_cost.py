@@ -64,6 +64,37 @@ def run(variant: str, frames: int, device: str) -> dict:
             "launches_per_frame": launches}
 
 
+def run_pd(self_collision: bool, frames: int, device: str) -> dict:
+    """SolverProjectivePeridynamics: two rubber blocks dropped on each other (two bodies in one world, so
+    ``self_contact`` runs unless switched off)."""
+    import newton
+
+    import newton_nonlocal as nn
+
+    b = newton.ModelBuilder()
+    nn.add_elastic_box(b, lower=(0.0, 0.0, 0.0), upper=(0.2, 0.2, 0.1), spacing=0.01, material=nn.RUBBER)
+    nn.add_elastic_box(b, lower=(0.05, 0.05, 0.12), upper=(0.15, 0.15, 0.22), spacing=0.01, material=nn.RUBBER)
+    b.add_ground_plane()
+    m = b.finalize(device)
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver="cg", iterations=10,
+                                                                                  self_collision=self_collision))
+    st = m.state()
+    s.step(st, st, None, None, 1.0 / 60.0)
+    s.pipeline.launch_counts.clear()
+    wp.synchronize()
+    t0 = time.perf_counter()
+    sub = 0
+    for _ in range(frames):
+        s.step(st, st, None, None, 1.0 / 60.0)
+        sub += s.stats().get("substeps", 1)
+    wp.synchronize()
+    wall = time.perf_counter() - t0
+    return {"variant": "pd two blocks" + ("" if self_collision else ", self_collision=False"),
+            "effects": " ".join(s.active_effects), "frames": frames, "wall_ms_per_frame": 1e3 * wall / frames,
+            "substeps_per_frame": sub / frames, "cg_iterations_per_frame": float("nan"),
+            "ms_per_substep": 1e3 * wall / max(sub, 1), "particles": m.particle_count}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=20)
@@ -77,17 +108,24 @@ def main(argv=None) -> int:
     pred = bare + (by["+viscosity"]["ms_per_substep"] - bare) + (by["+body_reaction"]["ms_per_substep"] - bare)
     for r in rows:
         r["extra_ms_per_substep"] = r["ms_per_substep"] - bare
+    pd_rows = [run_pd(False, a.frames, a.device), run_pd(True, a.frames, a.device)]
+    pd_rows[0]["extra_ms_per_substep"] = 0.0
+    pd_rows[1]["extra_ms_per_substep"] = pd_rows[1]["ms_per_substep"] - pd_rows[0]["ms_per_substep"]
     print_table(rows, [("variant", "variant", "s"), ("effects", "effects", "s"),
                        ("wall_ms_per_frame", "ms/frame", ".1f"), ("substeps_per_frame", "substeps", ".1f"),
                        ("cg_iterations_per_frame", "CG it", ".0f"), ("ms_per_substep", "ms/substep", ".2f"),
                        ("extra_ms_per_substep", "+ms/substep", ".2f")])
+    print_table(pd_rows, [("variant", "variant", "s"), ("effects", "effects", "s"),
+                          ("wall_ms_per_frame", "ms/frame", ".1f"), ("substeps_per_frame", "substeps", ".1f"),
+                          ("ms_per_substep", "ms/substep", ".2f"), ("extra_ms_per_substep", "+ms/substep", ".2f")])
     both = by["both"]["ms_per_substep"]
     print(f"additivity: both = {both:.2f} ms/substep, bare + sum of the two effects' own costs = {pred:.2f} "
           f"({100 * (both / pred - 1):+.1f} %)")
     out = Path(a.out)
     write_json(out / "effect_cost.json", {"machine": machine_info(), "device": a.device, "rows": rows,
+                                          "pd_rows": pd_rows,
                                           "additivity": {"both": both, "predicted": pred}})
-    write_csv(out / "effect_cost.csv", rows, ["variant", "effects", "frames", "wall_ms_per_frame",
+    write_csv(out / "effect_cost.csv", rows + pd_rows, ["variant", "effects", "frames", "wall_ms_per_frame",
                                               "substeps_per_frame", "cg_iterations_per_frame", "ms_per_substep",
                                               "extra_ms_per_substep"])
     import matplotlib
