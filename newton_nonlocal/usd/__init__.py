@@ -8,14 +8,13 @@ Importing this package registers the schema (``NonlocalSceneAPI``, ``NonlocalPar
 from . import schema
 from .reader import ImportedScene, ParticleBody, UsdSceneError, import_usd
 from .runner import SceneRunner
-from .writer import ParticleUsdWriter, SceneExporter
+from .writer import SceneExporter
 
 schema.register()
 
 __all__ = [
     "ImportedScene",
     "ParticleBody",
-    "ParticleUsdWriter",
     "SceneExporter",
     "SceneRunner",
     "UsdSceneError",

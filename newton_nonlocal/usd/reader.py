@@ -117,9 +117,9 @@ def _has_api(prim, name: str) -> bool:
     return name in prim.GetAppliedSchemas()
 
 
-def _check_unknown(prim, attrs, what: str, extra_ok=()):
+def _check_unknown(prim, attrs, what: str):
     """Raise on a ``nonlocal:`` attribute the schema does not know (a typo would otherwise be ignored)."""
-    known = {a.full_name for a in attrs} | set(extra_ok)
+    known = {a.full_name for a in attrs}
     for a in prim.GetAttributes():
         n = a.GetName()
         if n.startswith("nonlocal:") and n not in known and a.HasAuthoredValue():

@@ -64,6 +64,21 @@ def test_released_body_push_includes_added_mass(rho_b):
         assert F > buoy and F < weight + buoy * (weight / buoy)  # sinks, the fluid resists more than statically
 
 
+def _lagged_frame(sph, rig, sf, rs, ctrl, w, frame, substeps=4):
+    """One frame of the lagged loop: the fluid first (bodies at their start-of-frame pose), then the rigid solver
+    with this frame's push; ``rs`` = [state, scratch] of the rigid model (swapped in place)."""
+    sph.step(sf, sf, None, None, frame)
+    w.zero_()
+    sph.collect_body_wrenches(w)
+    for _ in range(substeps):
+        rs[0].clear_forces()
+        wp.copy(rs[0].body_f, w)
+        rig.step(rs[0], rs[1], ctrl, None, frame / substeps)
+        rs.reverse()
+    wp.copy(sf.body_q, rs[0].body_q)
+    wp.copy(sf.body_qd, rs[0].body_qd)
+
+
 def _blob_hits_box(coupling, frames=80):
     dx = 0.01
 
@@ -83,27 +98,17 @@ def _blob_hits_box(coupling, frames=80):
     mf, mr = builder(True).finalize("cpu"), builder(False).finalize("cpu")
     sph = nn.SolverNonlocalSPH(mf, nn.SolverNonlocalSPH.Config(dimension=2, body_coupling=coupling))
     rig = newton.solvers.SolverSemiImplicit(mr, angular_damping=0.0)
-    sf, rs0, rs1, ctrl = mf.state(), mr.state(), mr.state(), mr.control()
+    sf, rs, ctrl = mf.state(), [mr.state(), mr.state()], mr.control()
     mass, M = mf.particle_mass.numpy(), float(mr.body_mass.numpy()[0])
 
     def momentum():
-        return (mass[:, None] * sf.particle_qd.numpy()).sum(0) + M * rs0.body_qd.numpy()[0, :3]
+        return (mass[:, None] * sf.particle_qd.numpy()).sum(0) + M * rs[0].body_qd.numpy()[0, :3]
 
     p0 = momentum()
-    frame = 1.0 / 200.0
     w = wp.zeros(1, dtype=wp.spatial_vector, device="cpu")
     for _ in range(frames):
-        sph.step(sf, sf, None, None, frame)  # the fluid first, the body at its start-of-frame pose
-        w.zero_()
-        sph.collect_body_wrenches(w)
-        for _ in range(4):  # then the body with this frame's push
-            rs0.clear_forces()
-            wp.copy(rs0.body_f, w)
-            rig.step(rs0, rs1, ctrl, None, frame / 4)
-            rs0, rs1 = rs1, rs0
-        wp.copy(sf.body_q, rs0.body_q)
-        wp.copy(sf.body_qd, rs0.body_qd)
-    return p0, momentum(), float(rs0.body_qd.numpy()[0, 0])
+        _lagged_frame(sph, rig, sf, rs, ctrl, w, 1.0 / 200.0)
+    return p0, momentum(), float(rs[0].body_qd.numpy()[0, 0])
 
 
 def test_blob_pushes_a_light_free_box_implicit():
@@ -170,21 +175,11 @@ def test_floating_box_settles_at_archimedes_draft():
     mf, mr = builder(True).finalize("cpu"), builder(False).finalize("cpu")
     sph = nn.SolverNonlocalSPH(mf, nn.SolverNonlocalSPH.Config(dimension=2, body_coupling="implicit"))
     rig = newton.solvers.SolverSemiImplicit(mr)
-    sf, rs0, rs1, ctrl = mf.state(), mr.state(), mr.state(), mr.control()
+    sf, rs, ctrl = mf.state(), [mr.state(), mr.state()], mr.control()
     w = wp.zeros(1, dtype=wp.spatial_vector, device="cpu")
     drafts = []
-    frame = 0.01
     for k in range(30):
-        sph.step(sf, sf, None, None, frame)
-        w.zero_()
-        sph.collect_body_wrenches(w)
-        for _ in range(4):
-            rs0.clear_forces()
-            wp.copy(rs0.body_f, w)
-            rig.step(rs0, rs1, ctrl, None, frame / 4)
-            rs0, rs1 = rs1, rs0
-        wp.copy(sf.body_q, rs0.body_q)
-        wp.copy(sf.body_qd, rs0.body_qd)
+        _lagged_frame(sph, rig, sf, rs, ctrl, w, 0.01)
         if k >= 15:
-            drafts.append(D - float(rs0.body_q.numpy()[0, 2]) + 0.5 * Hb)
+            drafts.append(D - float(rs[0].body_q.numpy()[0, 2]) + 0.5 * Hb)
     assert np.mean(drafts) == pytest.approx(draft, rel=0.02)

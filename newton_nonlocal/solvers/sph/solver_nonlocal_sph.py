@@ -574,17 +574,18 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
             wp.copy(eff.proxy_qd, state_in.body_qd)
             wp.copy(eff.qd_start, state_in.body_qd)
             m = self.model
-            wp.launch(kernels.proxy_other_accel, dim=m.body_count,
-                      inputs=[state_in.body_qd, eff.qd_prev, eff.impulse_prev, eff.step_prev, state_in.body_q,
-                              m.body_inv_mass, m.body_inv_inertia, m.body_world, m.gravity],
-                      outputs=[eff.accel, eff.free], device=dev)
+            if eff.implicit:  # the proxy's estimate of the other forces (explicit mode holds the bodies)
+                wp.launch(kernels.proxy_other_accel, dim=m.body_count,
+                          inputs=[state_in.body_qd, eff.qd_prev, eff.impulse_prev, eff.step_prev, state_in.body_q,
+                                  m.body_inv_mass, m.body_inv_inertia, m.body_world, m.gravity],
+                          outputs=[eff.accel, eff.free], device=dev)
             self._bind_bodies(state_in.body_q, eff.proxy_qd)
         self.pipeline.launch("step", kernels.init_frame, dim=1, inputs=[float(dt), self._timer, self._counters],
                              device=dev)
         self._continue.fill_(1)
         ctx = _Ctx(state_out.particle_q, state_out.particle_qd, state_in.particle_f)
         wp.capture_while(self._continue, self._substep, ctx=ctx)
-        if eff is not None:
+        if eff is not None and eff.implicit:
             wp.launch(kernels.remember_step, dim=self.model.body_count,
                       inputs=[eff.qd_start, eff.impulse, self._timer],
                       outputs=[eff.qd_prev, eff.impulse_prev, eff.step_prev], device=dev)
