@@ -52,3 +52,27 @@ def test_hydrostatic_tank_rest():
         s0, s1 = s1, s0
     v = np.linalg.norm(s0.particle_qd.numpy(), axis=1)
     assert v.max() <= 1e-3 * math.sqrt(g * H) * 10  # 10x the card's band, still not met
+
+
+def _tank_speeds(redistribution: float, seconds: float = 1.0):
+    b, info = hydrostatic_tank_2d(W=0.6, H=0.3, resolution=20)
+    m = b.finalize("cpu")
+    solver = nn.SolverNonlocalSPH(m, nn.SolverNonlocalSPH.Config(dimension=2, redistribution=redistribution))
+    s0, s1 = m.state(), m.state()
+    for _ in range(int(round(seconds / 0.01))):
+        solver.step(s0, s1, None, None, 0.01)
+        s0, s1 = s1, s0
+    assert solver.stats()["nan_particles"] == 0
+    v = np.linalg.norm(s0.particle_qd.numpy(), axis=1)
+    return float(np.sqrt(np.mean(v**2))), float(v.max()), math.sqrt(9.81 * info["H"])
+
+
+def test_redistribution_keeps_the_tank_bounded():
+    """Long rest (card 2 set-up, 2D, W = 0.6 m, H = 0.3 m, 20 deep, frames of 0.01 s, 1 s): with the default
+    position-based redistribution (0.3) the spurious motion stays bounded (measured: RMS 0.074 m/s, max 0.24 m/s at
+    1 s, 0.086 / 0.26 at 2 s); without it the tank keeps accelerating (RMS 0.57 m/s, max 1.9 m/s at 1 s). This is
+    far from the card's band (max 1e-3 sqrt(gH)); see the strict xfail above and docs/sph.md."""
+    rms, vmax, c = _tank_speeds(0.3)
+    rms0, vmax0, _ = _tank_speeds(0.0)
+    assert rms <= 0.1 * c and vmax <= 0.25 * c, (rms, vmax)
+    assert rms0 >= 3.0 * rms, (rms0, rms)

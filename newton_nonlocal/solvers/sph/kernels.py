@@ -474,6 +474,103 @@ def apply_pressure(
     pressure[i] = si / (dt * dt)
 
 
+@wp.func
+def collide_path(shapes: ShapeSet, proto: Prototype, x0: wp.vec3, x1: wp.vec3, vi: wp.vec3, wi: int,
+                 clearance: float):
+    """Move ``x0 -> x1`` without crossing any solid (sphere-traced), keep ``clearance`` [m] from every surface, and
+    remove the velocity ``vi`` approaching a surface that stopped the particle. Returns ``(x1, vi)``."""
+    reach = wp.length(x1 - x0) + clearance + proto.h
+    for k in range(shapes.count):
+        hit, d0, n0, vs0 = shape_query(shapes, k, x0, wi, reach, proto.eps)
+        if hit == 0:
+            continue
+        x1 = sweep_shape(shapes, k, x0, x1, wi, reach, clearance, proto.eps)
+        hit1, d1, n1, vs1 = shape_query(shapes, k, x1, wi, reach, proto.eps)
+        if hit1 == 0:
+            continue
+        if d1 < clearance:
+            x1 = x1 + (clearance - d1) * n1
+            vn = wp.dot(vi - vs1, n1)
+            if vn < 0.0:
+                vi = vi - vn * n1
+    return x1, vi
+
+
+@wp.kernel
+def redistribution_shift(
+    x: wp.array[wp.vec3],
+    nbr: wp.array[wp.int32],
+    nbr_n: wp.array[wp.int32],
+    capacity: int,
+    active: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    shapes: ShapeSet,
+    proto: Prototype,
+    a_air: wp.array[float],
+    strength: float,
+    plane_axis: int,
+    shift: wp.array[wp.vec3],
+):
+    """Position-based particle redistribution (thesis remark after fig. 22; Xu et al. 2009 / Lind et al. 2012
+    particle shifting): move each particle down its neighbourhood's asymmetry ``S_b + S_s`` (the kernel-weighted
+    gradient of the particle concentration, fluid pairs plus the wall tables), ``dx_i = -strength (S_b + S_s) /
+    A_0``, capped at 0.1 spacing. At a free surface (some air missing) only the tangential part is applied, so
+    the surface is not pulled outward. Velocities are not changed."""
+    i = wp.tid()
+    shift[i] = wp.vec3(0.0)
+    if active[i] == 0:
+        return
+    xi = x[i]
+    S = wp.vec3(0.0)
+    for k in range(nbr_n[i]):
+        j = nbr[i * capacity + k]
+        d = x[j] - xi
+        r = wp.length(d)
+        S += pair_weight(r, proto.h, proto.dim) / (r * r) * d
+    wi = world[i]
+    keep = float(1.0)
+    for k in range(shapes.count):
+        hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
+        if hit != 0:
+            t = table_lookup(proto.table, dist, proto.h)
+            S -= keep * t[2] * n
+            keep *= 1.0 - wp.min(t[0] / proto.alpha0, 1.0)
+    dxi = -strength * S / proto.A0
+    if a_air[i] > 0.02 * proto.A0:
+        sl = wp.length(S)
+        if sl > 0.0:
+            nrm = S / sl
+            dxi = dxi - wp.dot(dxi, nrm) * nrm
+    if plane_axis >= 0:
+        dxi[plane_axis] = 0.0
+    cap = 0.1 * proto.dx
+    l = wp.length(dxi)
+    if l > cap:
+        dxi = dxi * (cap / l)
+    shift[i] = dxi
+
+
+@wp.kernel
+def apply_shift(
+    active: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    shapes: ShapeSet,
+    proto: Prototype,
+    clearance: float,
+    shift: wp.array[wp.vec3],
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+):
+    """x += shift without entering a solid (same path test as the advection)."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    x0 = x[i]
+    x1, vi = collide_path(shapes, proto, x0, x0 + shift[i], v[i], world[i], clearance)
+    x[i] = x1
+    v[i] = vi
+
+
 @wp.kernel
 def advect_and_collide(
     active: wp.array[wp.int32],
@@ -504,20 +601,7 @@ def advect_and_collide(
     x0 = x[i]
     x1 = x0 + dt * vi
     wi = world[i]
-    reach = wp.length(x1 - x0) + clearance + proto.h
-    for k in range(shapes.count):
-        hit, d0, n0, vs0 = shape_query(shapes, k, x0, wi, reach, proto.eps)
-        if hit == 0:
-            continue
-        x1 = sweep_shape(shapes, k, x0, x1, wi, reach, clearance, proto.eps)
-        hit1, d1, n1, vs1 = shape_query(shapes, k, x1, wi, reach, proto.eps)
-        if hit1 == 0:
-            continue
-        if d1 < clearance:
-            x1 = x1 + (clearance - d1) * n1
-            vn = wp.dot(vi - vs1, n1)
-            if vn < 0.0:
-                vi = vi - vn * n1
+    x1, vi = collide_path(shapes, proto, x0, x1, vi, wi, clearance)
     if not (wp.isfinite(x1[0]) and wp.isfinite(x1[1]) and wp.isfinite(x1[2])):
         wp.atomic_add(stats, 6, 1.0)
     x[i] = x1

@@ -250,6 +250,29 @@ class _Advect(Effect):
         )
 
 
+class _Redistribution(Effect):
+    """Position-based particle redistribution after the advection (``Config.redistribution > 0``; thesis remark
+    after fig. 22): particles move down the asymmetry of their neighbourhood, tangentially at free surfaces."""
+
+    name = "redistribution"
+
+    def __init__(self, solver):
+        super().__init__(solver)
+        self.shift = wp.zeros(solver._n, dtype=wp.vec3, device=solver.device)
+
+    def apply(self, ctx):
+        s = self.solver
+        nl = s.neighbors
+        pr = s.pipeline.get("pressure")
+        self.launch(kernels.redistribution_shift, dim=s._n,
+                    inputs=[ctx.x, nl.nbr, nl.n, nl.capacity, s._active, s._world, s._shapes, s._proto, pr.a_air,
+                            float(s.config.redistribution), s._plane_axis],
+                    outputs=[self.shift], device=s.device)
+        self.launch(kernels.apply_shift, dim=s._n,
+                    inputs=[s._active, s._world, s._shapes, s._proto, s._clearance, self.shift],
+                    outputs=[ctx.x, ctx.v], device=s.device)
+
+
 @dataclass
 class _Ctx:
     x: wp.array
@@ -313,6 +336,10 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         requires; the one-step hydrostatic check is unchanged to all digits. Without it (None), a splashing 3D dam
         break pulls such particles apart at up to -280 kPa and shoots them out at 15-36 m/s (front speed ~5 m/s;
         measured, docs/sph.md); with 0.15 the fastest particle stays at 5.5 m/s."""
+        redistribution: float = 0.3
+        """Strength of the position-based particle redistribution after each substep (effect ``redistribution``;
+        0: off): each particle moves by ``-redistribution (S_b + S_s) / A_0`` (its neighbourhood's asymmetry,
+        tangentially at free surfaces, at most 0.1 spacing per substep); velocities are unchanged."""
         warm_start: bool = True
         """Start each pressure solve from the previous substep's pressure."""
         cfl: float = 0.4
@@ -362,6 +389,8 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
                 bad("boundary_clearance", "must be in (0, 1] spacings")
             if self.body_coupling not in ("implicit", "explicit", "none"):
                 bad("body_coupling", "must be 'implicit', 'explicit' or 'none'")
+            if not (0.0 <= self.redistribution <= 1.0):
+                bad("redistribution", "must be in [0, 1] (0 switches it off)")
             if self.max_neighbors is not None and self.max_neighbors < 4:
                 bad("max_neighbors", "must be >= 4")
 
@@ -486,6 +515,8 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         if cfg.body_coupling != "none" and self._dynamic_bodies(model):
             self.pipeline.get("pressure").coupling = self.pipeline.add(_BodyReaction(self, cfg.body_coupling == "implicit"))
         self.pipeline.add(_Advect(self))
+        if cfg.redistribution > 0.0:
+            self.pipeline.add(_Redistribution(self))
         self._check_clear_of_solids(model.particle_q, model.body_q)
 
     def _dynamic_bodies(self, model) -> bool:
