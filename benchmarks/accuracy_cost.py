@@ -72,6 +72,7 @@ FULL = {
     "boundary_clearance": [0.3, 0.5, 0.8],  # 0.5 is the default
     "max_substeps": [4, 64],  # 64 is the default; 4 caps the CFL substeps of a 1/200 s frame
     "cavitation_threshold": [0.05, 0.15, 0.5],  # 0.15 is the default (its 3D splash effect: tests/stability)
+    "redistribution": [0.0, 0.3, 1.0],  # 0.3 is the default (its long-rest effect: tests/validation, tank)
 }
 # extra points outside the one-knob grid: (series label, overrides of the default point)
 FULL_EXTRA = [
@@ -99,6 +100,7 @@ def _defaults(base_n: int) -> dict:
         "boundary_clearance": c.boundary_clearance,
         "max_substeps": c.max_substeps,
         "cavitation_threshold": c.cavitation_threshold,
+        "redistribution": c.redistribution,
     }
 
 
@@ -253,7 +255,7 @@ COLS = [
 CSV_COLS = [
     "knob", "value", "is_default", "resolution", "density_tolerance", "max_pressure_iterations", "cfl", "support_ratio",
     "max_neighbors", "relative_tolerance", "density_feedback", "boundary_clearance", "max_substeps",
-    "cavitation_threshold", "particles", "spacing_m", "frames", "sim_time_s", "front_rms_percent", "front_mean_rel_percent",
+    "cavitation_threshold", "redistribution", "particles", "spacing_m", "frames", "sim_time_s", "front_rms_percent", "front_mean_rel_percent",
     "mean_density_error", "mean_density_error_percent", "max_density_error", "pressure_iterations",
     "iterations_per_substep", "max_iterations_substep", "substeps", "wall_s", "wall_per_sim_s", "cpu_s",
     "cpu_per_sim_s", "first_frame_s", "median_frame_s", "max_frame_s", "warmup_frame_s", "nan_particles",

@@ -1,16 +1,14 @@
 # SPDX-License-Identifier: Apache-2.0
 """What each optional effect of SolverNonlocalSPH costs, and whether costs add up (effects on demand).
 
-The bundled 3D dam break (``examples/scenes/dam_break.usda``: 2,250 particles, two crates) is run six ways, the
+The bundled 3D dam break (``examples/scenes/dam_break.usda``: 2,250 particles, two crates) is run five ways, the
 optional effects switched by the scene's own inputs and the solver config, never by hidden flags:
 
-- bare: inviscid water, crates as pushed-only bodies (``body_coupling="none"``), ``redistribution=0``: forces,
-  pressure, advect;
+- bare: inviscid water, crates as pushed-only bodies (``body_coupling="none"``): forces, pressure, advect;
 - +viscosity: water's 1 mPa s;
 - +body_reaction: the fluid pushes the crates back (explicit coupling);
-- +redistribution: the position-based particle redistribution (default strength 0.3);
-- both: viscosity and body_reaction (the additivity check);
-- default: what the bundled scene runs (all three).
+- +redistribution: the position-based particle redistribution (``redistribution=0.3``; off by default);
+- both: what the bundled scene runs (viscosity and body_reaction; the additivity check).
 
 Each variant runs ``--frames`` frames of 1/30 s after one warm-up frame (kernel compilation excluded), on the same
 machine in one process, and reports wall time per frame, substeps, CG iterations and the launches per frame of
@@ -40,8 +38,8 @@ def run(variant: str, frames: int, device: str) -> dict:
 
     from pxr import Usd
 
-    coupling = "explicit" if variant in ("+body_reaction", "both", "default") else "none"
-    redistribution = 0.3 if variant in ("+redistribution", "default") else 0.0
+    coupling = "explicit" if variant in ("+body_reaction", "both") else "none"
+    redistribution = 0.3 if variant == "+redistribution" else 0.0
     stage = Usd.Stage.Open(str(SCENE))
     if variant in ("bare", "+body_reaction", "+redistribution"):  # inviscid water (in memory only): the viscosity effect is not built
         stage.GetSessionLayer()  # edits below go to the session layer, the file is not touched
@@ -107,7 +105,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
     rows = [run(v, a.frames, a.device)
-            for v in ("bare", "+viscosity", "+body_reaction", "+redistribution", "both", "default")]
+            for v in ("bare", "+viscosity", "+body_reaction", "+redistribution", "both")]
     by = {r["variant"]: r for r in rows}
     bare = by["bare"]["ms_per_substep"]
     pred = bare + (by["+viscosity"]["ms_per_substep"] - bare) + (by["+body_reaction"]["ms_per_substep"] - bare)
@@ -139,7 +137,7 @@ def main(argv=None) -> int:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.4))
-    ax.bar([r["variant"] for r in rows], [r["ms_per_substep"] for r in rows], color=["0.6", "C0", "C1", "C3", "C2", "C4"])
+    ax.bar([r["variant"] for r in rows], [r["ms_per_substep"] for r in rows], color=["0.6", "C0", "C1", "C3", "C2"])
     ax.axhline(pred, ls="--", c="k", lw=0.8, label="bare + both effects' own costs")
     ax.set_ylabel(f"wall ms per substep ({a.device})")
     ax.set_title("SolverNonlocalSPH effects on demand, 3D dam break (2,250 particles)")

@@ -107,8 +107,9 @@ def test_export_killed_mid_run_reopens_with_the_frames_written(tmp_path):
 def test_dam_break_water_pushes_the_crates():
     """Two-way coupling through the player: the crates of the bundled dam break are pushed toward the far wall
     once the surge reaches them (x = 1.3 m at ~0.5 s), and the coupled flow stays bounded (no particle faster than
-    twice the front speed scale 2 sqrt(g H) = 4.9 m/s). At the scene's spacing (4 cm; measured: crates at x = 1.42 /
-    1.55 m after 25 frames with the default redistribution, 1.54 / 1.55 m without; fastest particle 6.2 m/s). At 8 cm the light crates are kicked back out (explicit
+    twice the front speed scale 2 sqrt(g H) = 4.9 m/s). At the scene's spacing (4 cm; measured: crates at x = 1.54 /
+    1.55 m after 25 frames, fastest particle 6.2 m/s; with ``redistribution=0.3`` the crates were thrown out, see
+    docs/sph.md). At 8 cm the light crates are kicked back out (explicit
     coupling of light bodies, docs/sph.md)."""
     from newton_nonlocal.usd import SceneRunner, import_usd
 
@@ -121,6 +122,6 @@ def test_dam_break_water_pushes_the_crates():
         runner.step()
         vmax = max(vmax, float(np.max(np.linalg.norm(runner.state.particle_qd.numpy(), axis=1))))
     x1 = runner.state.body_q.numpy()[:, 0]
-    assert np.all(x1 > x0 + 0.1), f"crates at {x1} (from {x0})"
+    assert np.all(x1 > x0 + 0.15), f"crates at {x1} (from {x0})"
     assert np.all(x1 < 1.6)  # the far wall's inner face
     assert vmax < 2.0 * 2.0 * np.sqrt(9.81 * 0.6)

@@ -29,7 +29,7 @@ def test_viscosity_runs_only_when_asked(device):
     assert s.pipeline.get("viscosity") is None  # never constructed: allocates nothing
     m2 = _blob(1.0e-3, device)
     s2 = nn.SolverNonlocalSPH(m2)
-    assert s2.active_effects == ("forces", "viscosity", "pressure", "advect", "redistribution")
+    assert s2.active_effects == ("forces", "viscosity", "pressure", "advect")
     s2.step(m2.state(), m2.state(), None, None, 1e-3)
     subs = s2.stats()["substeps"]
     assert s2.pipeline.launch_counts["viscosity"] == subs  # one launch per substep, nothing else added
@@ -38,13 +38,13 @@ def test_viscosity_runs_only_when_asked(device):
 
 
 def test_redistribution_runs_only_when_asked(device):
-    """Position-based redistribution (default strength 0.3): two launches per substep; with 0 it is never built."""
+    """Position-based redistribution (off by default): never built with 0; two launches per substep with 0.3."""
     m = _blob(0.0, device)
-    s = nn.SolverNonlocalSPH(m, nn.SolverNonlocalSPH.Config(redistribution=0.0))
+    s = nn.SolverNonlocalSPH(m)
     assert "redistribution" not in s.active_effects and s.pipeline.get("redistribution") is None
     s.step(m.state(), m.state(), None, None, 1e-3)
     assert s.pipeline.launch_counts["redistribution"] == 0
-    s2 = nn.SolverNonlocalSPH(m)
+    s2 = nn.SolverNonlocalSPH(m, nn.SolverNonlocalSPH.Config(redistribution=0.3))
     assert s2.active_effects[-1] == "redistribution"
     s2.step(m.state(), m.state(), None, None, 1e-3)
     assert s2.pipeline.launch_counts["redistribution"] == 2 * s2.stats()["substeps"]

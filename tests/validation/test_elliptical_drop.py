@@ -10,7 +10,8 @@ Pass band of the card: semi-major axis within 2 % of 1.9445 at 7.6 ms.
 Set-up: unit circle of inviscid water on a lattice of 40 particles across (1,264 particles), 2D (x-z plane),
 no gravity, u = -100 x, w = +100 z. Semi-axes from the second moments of the particle positions
 (2 sqrt(<x^2>) for a uniformly filled ellipse). Measured: semi-major +0.82 % at 7.6 ms (n = 80: +0.75 %);
-semi-minor +0.47 % at 4 ms, but +3.7 % at 7.6 ms (n = 80: +7 %): the drop's area grows by 4-7 % late in
+semi-minor +0.47 % at 4 ms, but +3.7 % at 7.6 ms (n = 80: +7 %; +4.2 % / +0.91 % with
+redistribution=0.3): the drop's area grows by 4-7 % late in
 the stretch, where the mean density error (compression only) stays below 0.1 %: the solver corrects
 compression, not expansion. Recorded as a strict xfail.
 """

@@ -69,8 +69,8 @@ def _tank_speeds(redistribution: float, seconds: float = 1.0):
 
 def test_redistribution_keeps_the_tank_bounded():
     """Long rest (card 2 set-up, 2D, W = 0.6 m, H = 0.3 m, 20 deep, frames of 0.01 s, 1 s): with the default
-    position-based redistribution (0.3) the spurious motion stays bounded (measured: RMS 0.074 m/s, max 0.24 m/s at
-    1 s, 0.086 / 0.26 at 2 s); without it the tank keeps accelerating (RMS 0.57 m/s, max 1.9 m/s at 1 s). This is
+    position-based redistribution (0.3) the spurious motion stays bounded (measured: RMS 0.085 m/s, max 0.37 m/s at
+    1 s, 0.080 / 0.31 at 2 s); without it the tank keeps accelerating (RMS 0.57 m/s, max 1.9 m/s at 1 s). This is
     far from the card's band (max 1e-3 sqrt(gH)); see the strict xfail above and docs/sph.md."""
     rms, vmax, c = _tank_speeds(0.3)
     rms0, vmax0, _ = _tank_speeds(0.0)

@@ -514,8 +514,9 @@ def redistribution_shift(
     """Position-based particle redistribution (thesis remark after fig. 22; Xu et al. 2009 / Lind et al. 2012
     particle shifting): move each particle down its neighbourhood's asymmetry ``S_b + S_s`` (the kernel-weighted
     gradient of the particle concentration, fluid pairs plus the wall tables), ``dx_i = -strength (S_b + S_s) /
-    A_0``, capped at 0.1 spacing. At a free surface (some air missing) only the tangential part is applied, so
-    the surface is not pulled outward. Velocities are not changed."""
+    A_0``, capped at 0.1 spacing. Near a free surface (any air missing, ``a_i > 1e-3 A_0``: the whole support layer) only
+    the tangential part is applied, so the surface is not pushed outward (with ``0.02 A_0`` the second layer was,
+    and an elliptical drop grew 7 % instead of 4 %). Velocities are not changed."""
     i = wp.tid()
     shift[i] = wp.vec3(0.0)
     if active[i] == 0:
@@ -536,7 +537,7 @@ def redistribution_shift(
             S -= keep * t[2] * n
             keep *= 1.0 - wp.min(t[0] / proto.alpha0, 1.0)
     dxi = -strength * S / proto.A0
-    if a_air[i] > 0.02 * proto.A0:
+    if a_air[i] > 1.0e-3 * proto.A0:
         sl = wp.length(S)
         if sl > 0.0:
             nrm = S / sl

@@ -336,10 +336,13 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         requires; the one-step hydrostatic check is unchanged to all digits. Without it (None), a splashing 3D dam
         break pulls such particles apart at up to -280 kPa and shoots them out at 15-36 m/s (front speed ~5 m/s;
         measured, docs/sph.md); with 0.15 the fastest particle stays at 5.5 m/s."""
-        redistribution: float = 0.3
+        redistribution: float = 0.0
         """Strength of the position-based particle redistribution after each substep (effect ``redistribution``;
-        0: off): each particle moves by ``-redistribution (S_b + S_s) / A_0`` (its neighbourhood's asymmetry,
-        tangentially at free surfaces, at most 0.1 spacing per substep); velocities are unchanged."""
+        0: off, the default): each particle moves by ``-redistribution (S_b + S_s) / A_0`` (its neighbourhood's
+        asymmetry, tangentially near free surfaces, at most 0.1 spacing per substep); velocities are unchanged.
+        0.3 keeps a tank at rest bounded (2D, 20 deep: RMS 0.085 m/s at 1 s instead of 0.57 m/s and growing);
+        not the default because the bundled dam break's light crates (explicit coupling) were thrown out with it
+        (measured, docs/sph.md)."""
         warm_start: bool = True
         """Start each pressure solve from the previous substep's pressure."""
         cfl: float = 0.4
