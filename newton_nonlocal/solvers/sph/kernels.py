@@ -381,6 +381,22 @@ def pressure_matvec(
     z[i] = alpha * acc + beta * y[i]
 
 
+@wp.func
+def wall_gradient_sum(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int) -> wp.vec3:
+    """Gradient sum ``S_s`` of the neighbourhood the solids within the support take away (points into the solids;
+    overlapping solids combine as a union of independent fractions). On a full lattice ``S_b + S_s = 0`` beside a
+    wall. Shared by the velocity update and the redistribution."""
+    S_s = wp.vec3(0.0)
+    keep = float(1.0)
+    for k in range(shapes.count):
+        hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
+        if hit != 0:
+            t = table_lookup(proto.table, dist, proto.h)
+            S_s -= keep * t[2] * n
+            keep *= 1.0 - wp.min(t[0] / proto.alpha0, 1.0)
+    return S_s
+
+
 @wp.kernel
 def apply_pressure(
     x: wp.array[wp.vec3],
@@ -435,18 +451,11 @@ def apply_pressure(
         M_b += (w / (r * r)) * wp.outer(d, d)
     vi = v_star[i]
     ah = alpha_hat[i]
-    S_s = wp.vec3(0.0)
     wi = world[i]
     # moment matrix of the pairs that carry pressure: the fluid pairs (summed) plus the virtual air pairs
     dimf = float(proto.dim)
     full = proto.alpha0 / dimf
-    keep = float(1.0)
-    for k in range(shapes.count):
-        hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
-        if hit != 0:
-            t = table_lookup(proto.table, dist, proto.h)
-            S_s -= keep * t[2] * n
-            keep *= 1.0 - wp.min(t[0] / proto.alpha0, 1.0)
+    S_s = wall_gradient_sum(shapes, proto, xi, wi)
     M = M_b + 1.0e-3 * full * wp.identity(3, dtype=float)
     a = a_air[i]
     if a > 1.0e-6 * proto.A0:
@@ -528,14 +537,7 @@ def redistribution_shift(
         d = x[j] - xi
         r = wp.length(d)
         S += pair_weight(r, proto.h, proto.dim) / (r * r) * d
-    wi = world[i]
-    keep = float(1.0)
-    for k in range(shapes.count):
-        hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
-        if hit != 0:
-            t = table_lookup(proto.table, dist, proto.h)
-            S -= keep * t[2] * n
-            keep *= 1.0 - wp.min(t[0] / proto.alpha0, 1.0)
+    S += wall_gradient_sum(shapes, proto, xi, world[i])
     dxi = -strength * S / proto.A0
     if a_air[i] > 1.0e-3 * proto.A0:
         sl = wp.length(S)
