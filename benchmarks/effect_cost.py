@@ -66,16 +66,22 @@ def run(variant: str, frames: int, device: str) -> dict:
             "launches_per_frame": launches}
 
 
-def run_pd(self_collision: bool, frames: int, device: str) -> dict:
+def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False) -> dict:
     """SolverProjectivePeridynamics: two rubber blocks dropped on each other (two bodies in one world, so
-    ``self_contact`` runs unless switched off)."""
+    ``self_contact`` runs unless switched off). ``plastic``: the same rubber as a PlasticMaterial whose cohesion
+    (1 GPa) is never reached, so the flow is the elastic one and the difference is the plasticity effect's cost."""
+    from dataclasses import asdict
+
     import newton
 
     import newton_nonlocal as nn
 
+    mat = nn.RUBBER
+    if plastic:
+        mat = nn.PlasticMaterial(**{**asdict(nn.RUBBER), "name": "rubber_plastic"}, friction_angle=30.0, cohesion=1e9)
     b = newton.ModelBuilder()
-    nn.add_elastic_box(b, lower=(0.0, 0.0, 0.0), upper=(0.2, 0.2, 0.1), spacing=0.01, material=nn.RUBBER)
-    nn.add_elastic_box(b, lower=(0.05, 0.05, 0.12), upper=(0.15, 0.15, 0.22), spacing=0.01, material=nn.RUBBER)
+    nn.add_elastic_box(b, lower=(0.0, 0.0, 0.0), upper=(0.2, 0.2, 0.1), spacing=0.01, material=mat)
+    nn.add_elastic_box(b, lower=(0.05, 0.05, 0.12), upper=(0.15, 0.15, 0.22), spacing=0.01, material=mat)
     b.add_ground_plane()
     m = b.finalize(device)
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver="cg", iterations=10,
@@ -91,7 +97,8 @@ def run_pd(self_collision: bool, frames: int, device: str) -> dict:
         sub += s.stats().get("substeps", 1)
     wp.synchronize()
     wall = time.perf_counter() - t0
-    return {"variant": "pd two blocks" + ("" if self_collision else ", self_collision=False"),
+    return {"variant": "pd two blocks" + ("" if self_collision else ", self_collision=False")
+            + (", plastic (never yields)" if plastic else ""),
             "effects": " ".join(s.active_effects), "frames": frames, "wall_ms_per_frame": 1e3 * wall / frames,
             "substeps_per_frame": sub / frames, "cg_iterations_per_frame": float("nan"),
             "ms_per_substep": 1e3 * wall / max(sub, 1), "particles": m.particle_count}
@@ -111,9 +118,11 @@ def main(argv=None) -> int:
     pred = bare + (by["+viscosity"]["ms_per_substep"] - bare) + (by["+body_reaction"]["ms_per_substep"] - bare)
     for r in rows:
         r["extra_ms_per_substep"] = r["ms_per_substep"] - bare
-    pd_rows = [run_pd(False, a.frames, a.device), run_pd(True, a.frames, a.device)]
+    pd_rows = [run_pd(False, a.frames, a.device), run_pd(True, a.frames, a.device),
+               run_pd(True, a.frames, a.device, plastic=True)]
     pd_rows[0]["extra_ms_per_substep"] = 0.0
     pd_rows[1]["extra_ms_per_substep"] = pd_rows[1]["ms_per_substep"] - pd_rows[0]["ms_per_substep"]
+    pd_rows[2]["extra_ms_per_substep"] = pd_rows[2]["ms_per_substep"] - pd_rows[1]["ms_per_substep"]
     print_table(rows, [("variant", "variant", "s"), ("effects", "effects", "s"),
                        ("wall_ms_per_frame", "ms/frame", ".1f"), ("substeps_per_frame", "substeps", ".1f"),
                        ("cg_iterations_per_frame", "CG it", ".0f"), ("ms_per_substep", "ms/substep", ".2f"),

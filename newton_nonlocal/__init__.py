@@ -18,7 +18,7 @@ from .authoring import (
     attach_particles,
     pin_particles,
 )
-from .materials import CLOTH, RUBBER, WATER, ElasticMaterial, FluidMaterial
+from .materials import CLOTH, RUBBER, WATER, ElasticMaterial, FluidMaterial, PlasticMaterial
 from .solvers import EmbeddedMesh, SolverNonlocalSPH, SolverProjectivePeridynamics
 
 __version__ = "0.1.0"
@@ -30,6 +30,7 @@ __all__ = [
     "ElasticMaterial",
     "EmbeddedMesh",
     "FluidMaterial",
+    "PlasticMaterial",
     "SolverNonlocalSPH",
     "SolverProjectivePeridynamics",
     "__version__",

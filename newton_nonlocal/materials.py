@@ -144,6 +144,53 @@ class ElasticMaterial:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
+@dataclass(frozen=True)
+class PlasticMaterial(ElasticMaterial):
+    """An elastic-perfectly-plastic solid with a Drucker-Prager yield surface (thesis ch. 5.4, eq. 117-122), for
+    :class:`~newton_nonlocal.solvers.SolverProjectivePeridynamics` (effect ``plasticity``): clay, dough, metal
+    dents, soil.
+
+    Yield: ``sqrt(J2) + B I1 <= A`` on the Kirchhoff stress of the elastic part of the deformation (Hencky strain,
+    compression negative), with ``A`` and ``B`` from the Mohr-Coulomb cohesion ``c`` and friction angle ``phi``
+    matched on the compression meridian (the outer cone):
+
+        A = 6 c cos(phi) / (sqrt(3) (3 - sin(phi))),   B = 2 sin(phi) / (sqrt(3) (3 - sin(phi)))
+
+    (``phi = 0``: von Mises with uniaxial yield stress ``2 c``). Beyond the cone the deviatoric strain is
+    returned radially (no dilatancy); beyond the apex in tension (``I1 > A / B``) the stress is returned to the
+    apex. The plastic part moves the particle's reference neighbourhood (``F = F_e F_p``); the bond weights of the
+    global step keep their rest lengths, so its matrix stays constant.
+
+    Args (in addition to :class:`ElasticMaterial`'s):
+        friction_angle: Mohr-Coulomb friction angle phi [deg], in [0, 60).
+        cohesion: Mohr-Coulomb cohesion c [Pa], >= 0 (> 0 when ``friction_angle`` is 0).
+
+    Raises:
+        ValueError naming the field: friction angle out of range, negative cohesion, no strength at all.
+    """
+
+    friction_angle: float = 30.0
+    cohesion: float = 0.0
+    name: str = "plastic"
+
+    def __post_init__(self):
+        super().__post_init__()
+        owner = f"PlasticMaterial({self.name!r})"
+        phi = _check(owner, "friction_angle", self.friction_angle, unit="deg")
+        if not (0.0 <= phi < 60.0):
+            raise ValueError(f"{owner}.friction_angle = {phi} deg must be in [0, 60) degrees (not radians)")
+        c = _check(owner, "cohesion", self.cohesion, non_negative=True, unit="Pa")
+        if phi == 0.0 and c == 0.0:
+            raise ValueError(f"{owner}: friction_angle = 0 and cohesion = 0 give no strength at all; set one of them")
+
+    @property
+    def drucker_prager(self) -> tuple[float, float]:
+        """``(A [Pa], B [-])`` of the yield condition ``sqrt(J2) + B I1 <= A`` (see the class docstring)."""
+        phi = math.radians(self.friction_angle)
+        d = math.sqrt(3.0) * (3.0 - math.sin(phi))
+        return 6.0 * self.cohesion * math.cos(phi) / d, 2.0 * math.sin(phi) / d
+
+
 RUBBER = ElasticMaterial(youngs_modulus=5.0e6, poisson_ratio=0.45, density=1100.0, damping=1.0e-3, name="rubber")
 """Soft rubber."""
 

@@ -104,8 +104,8 @@ class ImportedScene:
 
 
 # ----------------------------------------------------------------------------------------------------- helpers
-_SOLVER_OF_MODEL = {"fluid": "sph", "elastic": "pd", "cloth": "pd", "rod": "pd"}
-_NOT_RELEASED = {"plastic", "granular", "viscoelastic"}
+_SOLVER_OF_MODEL = {"fluid": "sph", "elastic": "pd", "cloth": "pd", "rod": "pd", "plastic": "pd"}
+_NOT_RELEASED = {"granular", "viscoelastic"}
 _BODY_TYPES = S.BODY_PRIM_TYPES
 
 
@@ -288,17 +288,20 @@ def _solver_config(scene_prim, prefix: str, cls, overrides: dict):
 
 
 def _make_material(prim, model: str):
-    from ..materials import ElasticMaterial, FluidMaterial
+    from ..materials import ElasticMaterial, FluidMaterial, PlasticMaterial
 
     name = prim.GetName()
     try:
         if model == "fluid":
             return FluidMaterial(density=_get(prim, _MAT["density"]), viscosity=_get(prim, _MAT["viscosity"]), name=name)
-        return ElasticMaterial(
-            youngs_modulus=_get(prim, _MAT["youngsModulus"]), poisson_ratio=_get(prim, _MAT["poissonsRatio"]),
-            density=_get(prim, _MAT["density"]), damping=_get(prim, _MAT["damping"]),
-            deviatoric_fraction=_get(prim, _MAT["deviatoricFraction"]), friction=_get(prim, _MAT["friction"]),
-            name=name)
+        kw = dict(youngs_modulus=_get(prim, _MAT["youngsModulus"]), poisson_ratio=_get(prim, _MAT["poissonsRatio"]),
+                  density=_get(prim, _MAT["density"]), damping=_get(prim, _MAT["damping"]),
+                  deviatoric_fraction=_get(prim, _MAT["deviatoricFraction"]), friction=_get(prim, _MAT["friction"]),
+                  name=name)
+        if model == "plastic":
+            return PlasticMaterial(**kw, friction_angle=_get(prim, _MAT["frictionAngle"]),
+                                   cohesion=_get(prim, _MAT["cohesion"]))
+        return ElasticMaterial(**kw)
     except (ValueError, TypeError) as e:
         raise UsdSceneError(f"{prim.GetPath()}: {e}") from None
 
@@ -410,7 +413,7 @@ def import_usd(source, builder=None, *, particle_budget: int | None = None, rigi
             model = _get(m, _MAT["model"], required=True)
             if model in _NOT_RELEASED:
                 raise UsdSceneError(f"{m.GetPath()}: nonlocal:model = {model!r} is declared by the schema but its solver "
-                                    "is not released yet (plasticity, sand and viscoelastic fluid are planned); "
+                                    "is not released yet (sand and viscoelastic fluid are planned); "
                                     f"supported: {sorted(_SOLVER_OF_MODEL)}")
             materials[str(m.GetPath())] = (model, _make_material(m, model))
 

@@ -73,8 +73,9 @@ SCENE_ATTRS = (
 )
 
 MATERIAL_MODELS = ("fluid", "elastic", "cloth", "rod", "plastic", "granular", "viscoelastic")
-"""Tokens of ``nonlocal:model``. plastic, granular and viscoelastic are declared for authoring; the solvers for
-them are not released yet and importing them raises an error naming the material."""
+"""Tokens of ``nonlocal:model``. granular and viscoelastic are declared for authoring; their solvers are not
+released yet and importing them raises an error naming the material. plastic is a Drucker-Prager solid
+(:class:`~newton_nonlocal.PlasticMaterial`)."""
 
 MATERIAL_ATTRS = (
     SchemaAttr("model", "token", None, "-", "Material model (required).", tokens=MATERIAL_MODELS),
@@ -83,14 +84,15 @@ MATERIAL_ATTRS = (
     SchemaAttr("youngsModulus", "float", 1.0e6, "Pa", "Young's modulus E (elastic, cloth, rod, plastic, "
                "viscoelastic)."),
     SchemaAttr("poissonsRatio", "float", 0.25, "-", "Poisson's ratio in (-1, 0.5) (elastic, cloth, rod, plastic)."),
-    SchemaAttr("damping", "float", 0.0, "s", "Stiffness-proportional damping time (elastic, cloth, rod)."),
+    SchemaAttr("damping", "float", 0.0, "s", "Stiffness-proportional damping time (elastic, cloth, rod, plastic)."),
     SchemaAttr("deviatoricFraction", "float", 2.0 / 3.0, "-", "Share of the deviatoric term in the bond stiffness, "
-               "in [0, 1]; sets bending stiffness of shells and rods (elastic, cloth, rod)."),
+               "in [0, 1]; sets bending stiffness of shells and rods (elastic, cloth, rod, plastic)."),
     SchemaAttr("friction", "float", 0.5, "-", "Coulomb friction against solids and other bodies (elastic, cloth, "
-               "rod, granular)."),
-    SchemaAttr("yieldStress", "float", 1.0e4, "Pa", "Drucker-Prager yield stress (plastic; not released yet)."),
-    SchemaAttr("frictionAngle", "float", 30.0, "deg", "Internal friction angle (granular; not released yet)."),
-    SchemaAttr("cohesion", "float", 0.0, "Pa", "Cohesion (granular, wet sand; not released yet)."),
+               "rod, plastic, granular)."),
+    SchemaAttr("frictionAngle", "float", 30.0, "deg", "Mohr-Coulomb friction angle in [0, 60) (plastic: the "
+               "Drucker-Prager cone matched on the compression meridian; granular: not released yet)."),
+    SchemaAttr("cohesion", "float", 0.0, "Pa", "Mohr-Coulomb cohesion >= 0 (plastic; granular, wet sand: not "
+               "released yet). Uniaxial compressive strength 2 c cos(phi) / (1 - sin(phi))."),
     SchemaAttr("relaxationTime", "float", 0.1, "s", "Maxwell relaxation time (viscoelastic; not released yet)."),
 )
 

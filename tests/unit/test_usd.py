@@ -412,3 +412,23 @@ def test_docs_attribute_reference_is_current():
     for attrs in (schema.SCENE_ATTRS, schema.MATERIAL_ATTRS, schema.BODY_ATTRS):
         for at in attrs:
             assert f"`{at.full_name}`" in text
+
+
+def test_plastic_material_from_usd(tmp_path):
+    """nonlocal:model = "plastic" with frictionAngle and cohesion becomes a PlasticMaterial: the peridynamics
+    solver runs the plasticity effect."""
+    src = _minimal(tmp_path, model="plastic", material_kw={"youngsModulus": 5.0e4, "frictionAngle": 25.0,
+                                                           "cohesion": 800.0})
+    scene = import_usd(src)
+    (body,) = scene.bodies
+    assert body.solver == "pd"
+    runner = SceneRunner(scene, "cpu")
+    assert "plasticity" in runner.effects["pd"]
+    dp = runner.solvers["pd"]._dp.numpy()
+    a, bb = nn.PlasticMaterial(youngs_modulus=5.0e4, friction_angle=25.0, cohesion=800.0).drucker_prager
+    assert dp[0, 0] == pytest.approx(a, rel=1e-5) and dp[0, 1] == pytest.approx(bb, rel=1e-5)
+
+
+def test_bad_plastic_material_in_usd_names_prim_and_field(tmp_path):
+    with pytest.raises(UsdSceneError, match=r"/World/Looks/M: PlasticMaterial\('M'\)\.friction_angle = 95\.0 deg"):
+        import_usd(_minimal(tmp_path, model="plastic", material_kw={"frictionAngle": 95.0}))

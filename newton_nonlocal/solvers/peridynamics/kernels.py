@@ -27,7 +27,7 @@ import warp as wp
 from ...core.boundary import ShapeSet, shape_query, sweep_shape
 
 # stats slots
-ST_NAN, ST_INVERTED, ST_ITER, ST_CONTACTS, ST_UPDATE, ST_SUBSTEPS = 0, 1, 2, 3, 4, 5
+ST_NAN, ST_INVERTED, ST_ITER, ST_CONTACTS, ST_UPDATE, ST_SUBSTEPS, ST_PLASTIC = 0, 1, 2, 3, 4, 5, 6
 # iteration scalars: 0 iteration k, 1 omega, 2 max update of the last iteration [m]
 SC_K, SC_OMEGA, SC_UPDATE = 0, 1, 2
 
@@ -212,6 +212,8 @@ def local_step(
     eps: float,
     timer: wp.array[float],
     contact_weight: float,
+    fp: wp.array[wp.mat33],
+    plastic: int,
     F_out: wp.array[wp.mat33],
     G_out: wp.array[wp.mat33],
     c_target: wp.array[wp.vec3],
@@ -241,6 +243,8 @@ def local_step(
         j = bond_j[b]
         A += vol[j] * wp.outer(y_buf[c, j] - yi, bond_xi[b])
     F = A * kinv[i]
+    if plastic != 0:
+        F = F * wp.inverse(fp[i])
     cf = coef[i]
     G = wp.mat33(0.0)
     if kind[i] != 2:
@@ -309,10 +313,19 @@ def bond_rhs(
     F: wp.array[wp.mat33],
     G: wp.array[wp.mat33],
     inv_h: float,
+    fp: wp.array[wp.mat33],
+    plastic: int,
 ):
-    """``(K_ij, k_i t~_i + k_j t~_j)`` of one bond seen from ``i`` (see module doc)."""
+    """``(K_ij, k_i t~_i + k_j t~_j)`` of one bond seen from ``i`` (see module doc). With plasticity each view
+    sees the bond in its own plastic reference ``F_p xi`` (target direction and length); the weight keeps the
+    rest length, so the matrix is unchanged."""
     r = wp.length(xi)
     w = 2.0 * vol[i] * vol[j] / (r * r)
+    xi_i = xi
+    xi_j = xi
+    if plastic != 0:
+        xi_i = fp[i] * xi
+        xi_j = fp[j] * xi
     ci = coef[i]
     cj = coef[j]
     ai = coef_sum(ci) * w
@@ -321,8 +334,8 @@ def bond_rhs(
     dj = damp[j] * inv_h
     # damping acts on the rate of change of the bond length only (a dashpot along the bond), so rigid
     # translation and rotation are never damped
-    ti = bond_target(F[i], G[i], ci, xi, r, Y) * w
-    tj = bond_target(F[j], G[j], cj, xi, r, Y) * w
+    ti = bond_target(F[i], G[i], ci, xi_i, wp.length(xi_i), Y) * w
+    tj = bond_target(F[j], G[j], cj, xi_j, wp.length(xi_j), Y) * w
     if di > 0.0 or dj > 0.0:
         yn = wp.length(Yn) * safe_dir(Y, xi / r)
         ti += (ai * di) * yn
@@ -350,6 +363,8 @@ def jacobi_step(
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
     timer: wp.array[float],
+    fp: wp.array[wp.mat33],
+    plastic: int,
     gamma: float,
     stats: wp.array[float],
 ):
@@ -375,7 +390,7 @@ def jacobi_step(
     for b in range(bond_start[i], bond_start[i + 1]):
         j = bond_j[b]
         yj = y_buf[c, j]
-        Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h)
+        Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h, fp, plastic)
         diag += Kij
         rhs += Kij * yj - t
     cw = c_weight[i]
@@ -569,6 +584,8 @@ def global_rhs(
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
     timer: wp.array[float],
+    fp: wp.array[wp.mat33],
+    plastic: int,
     b_out: wp.array[float],
     x_out: wp.array[float],
     diag_inv: wp.array[float],
@@ -593,7 +610,7 @@ def global_rhs(
         for b in range(bond_start[i], bond_start[i + 1]):
             j = bond_j[b]
             yj = y_buf[c, j]
-            Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h)
+            Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h, fp, plastic)
             diag += Kij
             rhs += Kij * (yj - yi) - t
         diag += c_weight[i]
@@ -682,6 +699,8 @@ def residual_and_energy(
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
     timer: wp.array[float],
+    fp: wp.array[wp.mat33],
+    plastic: int,
     out: wp.array[float],
 ):
     """``out[0] += |r_i|^2`` of the nonlinear system (global step with the targets of the current iterate, which
@@ -703,9 +722,11 @@ def residual_and_energy(
         j = bond_j[b]
         xi = bond_xi[b]
         Y = y_buf[c, j] - yi
-        Kij, t = bond_rhs(i, j, xi, Y, x_n[j] - x_n[i], vol, coef, damp, F, G, inv_h)
+        Kij, t = bond_rhs(i, j, xi, Y, x_n[j] - x_n[i], vol, coef, damp, F, G, inv_h, fp, plastic)
         res += -Kij * Y + t
         # energy of i's view: V_i V_j / r^2 (mu ||Y - r DirF||^2 + lam/2 ||Y - r DirY||^2 + kv.. + kd..)
+        if plastic != 0:
+            xi = fp[i] * xi
         r = wp.length(xi)
         dy = safe_dir(Y, xi / r)
         ds = safe_dir(Fi * xi, dy)
@@ -713,7 +734,8 @@ def residual_and_energy(
         if ci[2] > 0.0 or ci[3] > 0.0:
             gx = Gi * xi / (ci[2] + ci[3])
             ev += (ci[2] + ci[3]) * wp.length_sq(Y - gx)
-        e += vol[i] * vol[j] * ev / (r * r)
+        r0 = wp.length(bond_xi[b])
+        e += vol[i] * vol[j] * ev / (r0 * r0)
     if inv_mass[i] > 0.0:
         wp.atomic_add(out, 0, wp.length_sq(res))
     wp.atomic_add(out, 1, e)
@@ -1050,3 +1072,96 @@ def finish_substep(timer: wp.array[float], stats: wp.array[float], flag: wp.arra
         flag[0] = 1
     else:
         flag[0] = 0
+
+
+PLASTIC_STRETCH_MIN = wp.constant(0.5)
+"""Principal stretches of the plastic reference F_p are kept in [0.5, 2]."""
+
+
+@wp.func
+def drucker_prager_return(eps: wp.vec3, mu: float, lam: float, A: float, B: float) -> wp.vec3:
+    """Return mapping of the principal Hencky strain ``eps`` onto ``sqrt(J2) + B I1 <= A`` (Kirchhoff stress
+    ``tau = 2 mu eps + lam tr(eps) 1``, compression negative; thesis eq. 117-118). Deviatoric radial return
+    (no dilatancy); beyond the tension apex ``I1 > A / B`` the stress goes to the apex."""
+    tr = eps[0] + eps[1] + eps[2]
+    dev = eps - wp.vec3(tr / 3.0)
+    k3 = 2.0 * mu + 3.0 * lam  # I1 = k3 tr(eps)
+    I1 = k3 * tr
+    nd = wp.length(dev)
+    sj2 = 1.41421356 * mu * nd  # sqrt(J2) = |s| / sqrt(2), s = 2 mu dev
+    if sj2 + B * I1 <= A:
+        return eps
+    if B > 0.0 and I1 >= A / B:
+        return wp.vec3(A / (B * k3) / 3.0)
+    target = wp.max(A - B * I1, 0.0) / (1.41421356 * mu)
+    scale = float(0.0)
+    if nd > 1.0e-12:
+        scale = target / nd
+    return dev * scale + wp.vec3(tr / 3.0)
+
+
+@wp.kernel
+def plastic_update(
+    y_buf: wp.array2d[wp.vec3],
+    scal: wp.array[float],
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    vol: wp.array[float],
+    kinv: wp.array[wp.mat33],
+    active: wp.array[wp.int32],
+    dp: wp.array[wp.vec4],
+    floor: float,
+    fp: wp.array[wp.mat33],
+    stats: wp.array[float],
+):
+    """Before each local step: split the nonlocal deformation gradient of the current iterate into elastic and
+    plastic parts (``F = F_e F_p``), return ``F_e`` to the Drucker-Prager cone (:func:`drucker_prager_return`, in
+    the principal Hencky strains of the rotation-variant SVD) and keep the rest in ``F_p`` (the particle's plastic
+    reference, thesis eq. 119-122). Done inside the iterations, not once after the step: a return mapping only
+    after the implicit solve limits the plastic strain per step to the elastic trial strain (stress / E), which
+    made a 6x overloaded column creep (4.5 % in 0.5 s) instead of collapsing. ``dp = (A [Pa], B, mu [Pa],
+    lambda [Pa])``; ``A < 0`` marks an elastic particle. ``stats[ST_PLASTIC]`` counts particle-iterations that
+    yielded."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    c = dp[i]
+    if c[0] < 0.0:
+        return
+    k = int(scal[SC_K]) % 3
+    xi0 = y_buf[k, i]
+    Am = wp.mat33(0.0)
+    for b in range(bond_start[i], bond_start[i + 1]):
+        j = bond_j[b]
+        Am += vol[j] * wp.outer(y_buf[k, j] - xi0, bond_xi[b])
+    Ft = Am * kinv[i]
+    Fe = Ft * wp.inverse(fp[i])
+    U = wp.mat33()
+    sv = wp.vec3()
+    V = wp.mat33()
+    wp.svd3(Fe, U, sv, V)
+    if wp.determinant(U) < 0.0:
+        U = U * wp.diag(wp.vec3(1.0, 1.0, -1.0))
+        sv = wp.vec3(sv[0], sv[1], -sv[2])
+    if wp.determinant(V) < 0.0:
+        V = V * wp.diag(wp.vec3(1.0, 1.0, -1.0))
+        sv = wp.vec3(sv[0], sv[1], -sv[2])
+    sv = wp.vec3(wp.max(sv[0], floor), wp.max(sv[1], floor), wp.max(sv[2], floor))
+    eps = wp.vec3(wp.log(sv[0]), wp.log(sv[1]), wp.log(sv[2]))
+    eps_new = drucker_prager_return(eps, c[2], c[3], c[0], c[1])
+    if wp.length(eps_new - eps) <= 1.0e-7:
+        return
+    wp.atomic_add(stats, ST_PLASTIC, 1.0)
+    # F_p <- F_e_new^-1 F_e F_p = V diag(exp(eps - eps_new)) V^T F_p (no rotation enters the reference)
+    d = eps - eps_new
+    P = V * wp.diag(wp.vec3(wp.exp(d[0]), wp.exp(d[1]), wp.exp(d[2]))) * wp.transpose(V) * fp[i]
+    # bound the accumulated plastic stretch (a reference squashed beyond this no longer has a usable neighbourhood)
+    Up = wp.mat33()
+    sp = wp.vec3()
+    Vp = wp.mat33()
+    wp.svd3(P, Up, sp, Vp)
+    sp = wp.vec3(wp.clamp(sp[0], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN),
+                 wp.clamp(sp[1], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN),
+                 wp.clamp(sp[2], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN))
+    fp[i] = Up * wp.diag(sp) * wp.transpose(Vp)

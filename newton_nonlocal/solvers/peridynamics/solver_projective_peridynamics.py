@@ -102,25 +102,28 @@ class _Elasticity(Effect):
                     inputs=[self.y_buf, self.scal, s._bond_start, s._bond_j, s._bond_xi, s._vol, s._kinv, s._kind,
                             s._coef, s._active, s.config.inversion_floor, s._x_n, s.model.particle_mass,
                             s.model.particle_inv_mass, s._collide, s._radius, s._world, s._damp, s._shapes, s._eps,
-                            s._timer, s.config.contact_weight],
+                            s._timer, s.config.contact_weight, s._fp, s._plastic],
                     outputs=[self.F, self.G, self.c_target, self.c_weight, s._stats], device=s.device)
 
     def _iterate(self, ctx):
         s = self.solver
         cfg = s.config
         dev = s.device
+        if s._plastic:
+            s.pipeline.get("plasticity").project()
         self.local()
         if self.cg is None:
             self.launch(kernels.jacobi_step, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._x_n, s._y_star, s._bond_start, s._bond_j, s._bond_xi,
                                 s._vol, s._coef, s._damp, self.F, self.G, self.c_target, self.c_weight,
-                                s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer, s._gamma,
-                                s._stats], device=dev)
+                                s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer, s._fp,
+                                s._plastic, s._gamma, s._stats], device=dev)
         else:
             self.launch(kernels.global_rhs, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._x_n, s._y_star, s._bond_start, s._bond_j, s._bond_xi,
                                 s._vol, s._coef, s._damp, self.F, self.G, self.c_target, self.c_weight,
-                                s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer],
+                                s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer, s._fp,
+                                s._plastic],
                         outputs=[self.b, self.xf, self.diag_inv], device=dev)
             self.cg.solve(self.b, self.xf)
             self.launch(kernels.unflatten_to_next, dim=s._n,
@@ -194,6 +197,29 @@ class _Finalize(Effect):
                     outputs=[ctx.x, ctx.v, s._stats, s._body_touch], device=s.device)
 
 
+class _Plasticity(Effect):
+    """Drucker-Prager return mapping and plastic reference update (thesis eq. 117-122) before every local step of
+    the elasticity iterations (:meth:`project`, called by ``elasticity``); on when some material is a
+    :class:`~newton_nonlocal.PlasticMaterial`."""
+
+    name = "plasticity"
+
+    def project(self):
+        s = self.solver
+        e = s.pipeline.get("elasticity")
+        self.launch(kernels.plastic_update, dim=s._n,
+                    inputs=[e.y_buf, e.scal, s._bond_start, s._bond_j, s._bond_xi, s._vol, s._kinv, s._active,
+                            s._dp, s.config.inversion_floor],
+                    outputs=[s._fp, s._stats], device=s.device)
+
+    def apply(self, ctx):
+        pass  # runs inside the elasticity iterations (project)
+
+    @property
+    def nbytes(self) -> int:
+        return self.solver._fp.capacity + self.solver._dp.capacity
+
+
 def build_bond_lists(rest: wp.array, world: wp.array, body: wp.array, active: wp.array, horizon: np.ndarray, device):
     """Bonds within ``max(delta_i, delta_j)`` [m] of the same world and body, on ``device``: returns the per-particle
     counts (NumPy) and ``fill(start, total) -> wp.array`` of neighbour ids (CSR order). Shared by the solver and
@@ -261,7 +287,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
     particles with ``pd:attach_body >= 0`` follow that Newton body.
 
     Per :meth:`step` (``Config.substeps`` times): ``inertia`` -> ``elasticity`` -> [``self_contact``] ->
-    ``finalize``; see :attr:`active_effects`. The step launches a fixed kernel sequence (graph-capturable);
+    ``finalize``, with [``plasticity``] inside the elasticity iterations; see :attr:`active_effects`. The step launches a fixed kernel sequence (graph-capturable);
     with ``tolerance > 0`` the iteration count is decided on the device.
 
     Args:
@@ -385,7 +411,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
 
         - frequency ``pd:material``: ``material_youngs_modulus`` [Pa], ``material_poisson_ratio`` [-],
           ``material_density`` [kg/m^3], ``material_damping`` [s], ``material_deviatoric_fraction`` [-],
-          ``material_friction`` [-];
+          ``material_friction`` [-], ``material_friction_angle`` [deg] and ``material_cohesion`` [Pa] (Drucker-Prager
+          plasticity; a negative friction angle, the default, marks an elastic row);
         - frequency ``pd:body``: ``body_kind`` (3 solid, 2 shell, 1 rod), ``body_spacing`` [m], ``body_horizon``
           (horizon in spacings its bonds were authored with, 0 = the solver builds them);
         - frequency ``pd:bond``: ``bond_a``, ``bond_b`` (particle indices of an unordered bond, offset by
@@ -401,9 +428,12 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         F = Model.AttributeFrequency
         builder.add_custom_frequency(ModelBuilder.CustomFrequency(name="material", namespace=NAMESPACE))
         builder.add_custom_frequency(ModelBuilder.CustomFrequency(name="body", namespace=NAMESPACE))
-        for name in ("youngs_modulus", "poisson_ratio", "density", "damping", "deviatoric_fraction", "friction"):
+        for name in ("youngs_modulus", "poisson_ratio", "density", "damping", "deviatoric_fraction", "friction",
+                     "cohesion"):
             builder.add_custom_attribute(CA(name=f"material_{name}", frequency=f"{NAMESPACE}:material",
                                             dtype=wp.float32, namespace=NAMESPACE))
+        builder.add_custom_attribute(CA(name="material_friction_angle", frequency=f"{NAMESPACE}:material",
+                                        dtype=wp.float32, namespace=NAMESPACE, default=-1.0))
         builder.add_custom_attribute(CA(name="body_kind", frequency=f"{NAMESPACE}:body", dtype=wp.int32,
                                         namespace=NAMESPACE))
         builder.add_custom_attribute(CA(name="body_spacing", frequency=f"{NAMESPACE}:body", dtype=wp.float32,
@@ -469,6 +499,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         damping = ns.material_damping.numpy()
         beta = ns.material_deviatoric_fraction.numpy()
         friction = ns.material_friction.numpy()
+        phi = ns.material_friction_angle.numpy() if hasattr(ns, "material_friction_angle") else -np.ones(len(E))
+        cohesion = ns.material_cohesion.numpy() if hasattr(ns, "material_cohesion") else np.zeros(len(E))
         kinds = ns.body_kind.numpy()
         spacings = ns.body_spacing.numpy()
         horizons = ns.body_horizon.numpy() if hasattr(ns, "body_horizon") else np.zeros(len(kinds))
@@ -558,6 +590,25 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self._damp = wp.array(np.where(pd, damping[mat_p], 0.0).astype(np.float32), dtype=float, device=dev)
         self._fric = wp.array(np.where(pd, friction[mat_p], 0.0).astype(np.float32), dtype=float, device=dev)
         self._gamma = float(cfg.relaxation)
+        # Drucker-Prager plasticity (PlasticMaterial rows: friction angle >= 0): per-particle (A, B, mu, lambda) and
+        # the plastic reference F_p, allocated only when some particle is plastic
+        plastic_rows = np.where(phi >= 0.0)[0]
+        plastic_p = pd & np.isin(material, plastic_rows)
+        self._plastic = int(np.any(plastic_p))
+        if self._plastic:
+            dp = np.zeros((n, 4), np.float64)
+            dp[:, 0] = -1.0
+            for m in plastic_rows:
+                sel = plastic_p & (material == m)
+                ph = math.radians(float(phi[m]))
+                d = math.sqrt(3.0) * (3.0 - math.sin(ph))
+                e_, nu_ = float(E[m]), float(nu[m])
+                dp[sel] = (6.0 * float(cohesion[m]) * math.cos(ph) / d, 2.0 * math.sin(ph) / d,
+                           e_ / (2.0 * (1.0 + nu_)), e_ * nu_ / ((1.0 + nu_) * (1.0 - 2.0 * nu_)))
+            self._dp = wp.array(dp.astype(np.float32), dtype=wp.vec4, device=dev)
+            self._fp = wp.array(np.tile(np.eye(3, dtype=np.float32), (n, 1, 1)), dtype=wp.mat33, device=dev)
+        else:
+            self._fp = wp.zeros(1, dtype=wp.mat33, device=dev)  # never read (plastic = 0)
 
         # bonds: authored in the model (pd:bond rows, add_bonds) or built here on the device
         self.rest_q = wp.clone(model.particle_q)
@@ -613,6 +664,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self.pipeline = Pipeline()
         self.pipeline.add(_Predict(self))
         self.pipeline.add(_Elasticity(self))
+        if self._plastic:
+            self.pipeline.add(_Plasticity(self))
         bodies_per_world = self._bodies_per_world(body, pd)
         if cfg.self_collision and bodies_per_world > 1:
             self.pipeline.add(_SelfContact(self))
@@ -703,7 +756,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
 
         Keys: ``iterations`` (total over substeps), ``last_update`` (largest particle move of the last sweep,
         in spacings), ``inverted`` (particle-iterations that met a reflected neighbourhood and were recovered),
-        ``nan`` (non-finite positions met), ``contacts`` (body-body contact pairs), ``substeps``.
+        ``nan`` (non-finite positions met), ``contacts`` (body-body contact pairs), ``substeps``, ``plastic``
+        (particle-substeps that yielded; 0 without plastic materials).
         """
         st = self._stats.numpy()
         return {
@@ -713,6 +767,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
             "nan": int(st[kernels.ST_NAN]),
             "contacts": int(st[kernels.ST_CONTACTS]),
             "substeps": int(st[kernels.ST_SUBSTEPS]),
+            "plastic": int(st[kernels.ST_PLASTIC]),
         }
 
     def _evaluate(self, y: wp.array | None, h: float):
@@ -728,13 +783,14 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         wp.launch(kernels.residual_and_energy, dim=self._n,
                   inputs=[e.y_buf, e.scal, self._x_n, self._y_star, self._bond_start, self._bond_j, self._bond_xi,
                           self._vol, self._coef, self._damp, e.F, e.G, e.c_target, e.c_weight,
-                          self.model.particle_mass, self.model.particle_inv_mass, self._active, self._timer],
+                          self.model.particle_mass, self.model.particle_inv_mass, self._active, self._timer,
+                          self._fp, self._plastic],
                   outputs=[self._out], device=dev)
         return self._out.numpy()
 
     def deformation_gradients(self, state) -> wp.array:
-        """``(n,)`` ``wp.mat33`` nonlocal deformation gradients of ``state.particle_q`` (after inversion recovery);
-        overwrites the last step's iteration buffers (call outside the hot loop)."""
+        """``(n,)`` ``wp.mat33`` nonlocal deformation gradients of ``state.particle_q`` (after inversion recovery; the
+        elastic part ``F F_p^-1`` for plastic particles); overwrites the last step's iteration buffers (call outside the hot loop)."""
         self._evaluate(state.particle_q, self._last_h or 1.0)
         return self.pipeline.get("elasticity").F
 

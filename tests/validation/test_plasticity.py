@@ -1,0 +1,113 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Drucker-Prager plasticity of SolverProjectivePeridynamics (issue 5; thesis ch. 5.4, eq. 117-122).
+
+Reference: an unconfined column of a Mohr-Coulomb material (cohesion c, friction angle phi) carries its own weight
+while the stress at its base, rho g H, stays below the uniaxial compressive strength 2 c cos(phi) / (1 - sin(phi))
+(closed form; our Drucker-Prager cone is matched to Mohr-Coulomb on the compression meridian, so it has the same
+uniaxial strength): ``H_c = 2 c cos(phi) / ((1 - sin(phi)) rho g)``. This is the unconfined counterpart of card 16
+(the vertical cut, which is confined laterally and not run here).
+
+Measured (column 0.1 x 0.1 x 0.4 m, spacing 2 cm, 525 particles, E = 50 kPa, nu = 0.3, rough floor, released
+under gravity at t = 0 and run 0.75 s; final top height / initial):
+
+    H / H_c     0.5    0.7    0.85   1.0    1.2    1.5    2.0
+    phi = 0     0.941  0.926  0.687  0.398  0.411  0.409  0.418
+    phi = 30    0.942  0.937  0.926  0.909  0.829  0.652  0.420
+
+so the observed critical height lies between 0.7 and 1.0 H_c at phi = 0 (the sudden release overshoots the
+static stress) and between 1.0 and 1.5 H_c at phi = 30 (the rough base confines the foot). A collapsed column
+stops at ~0.4 H0 because the plastic stretch is bounded to [0.5, 2]. With a stiff material (E = 1 MPa) the flow is
+slow: the plastic strain per iteration is bounded by the elastic trial strain, so a 6x overloaded column shortened
+only 6.5 % in 0.5 s (docs/peridynamics.md).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import newton
+import newton_nonlocal as nn
+
+RHO, G = 1000.0, 9.81
+
+
+def _column(material, H=0.4, frames=45):
+    b = newton.ModelBuilder()
+    nn.add_elastic_box(b, lower=(0, 0, 0), upper=(0.1, 0.1, H), spacing=0.02, material=material)
+    b.add_ground_plane()
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    s0, s1 = m.state(), m.state()
+    h0 = float(s0.particle_q.numpy()[:, 2].max())
+    for _ in range(frames):
+        s.step(s0, s1, None, None, 1.0 / 60.0)
+        s0, s1 = s1, s0
+    st = s.stats()
+    assert st["nan"] == 0
+    return float(s0.particle_q.numpy()[:, 2].max()) / h0, s
+
+
+def _plastic(phi, ratio, H=0.4):
+    hc_per_c = 2.0 * math.cos(math.radians(phi)) / ((1.0 - math.sin(math.radians(phi))) * RHO * G)
+    return nn.PlasticMaterial(youngs_modulus=5.0e4, poisson_ratio=0.3, density=RHO, friction_angle=phi,
+                              cohesion=H / (ratio * hc_per_c), friction=0.8)
+
+
+@pytest.mark.parametrize("phi", [0.0, 30.0])
+def test_column_stands_below_and_collapses_above_its_critical_height(phi):
+    stand, s = _column(_plastic(phi, 0.5))
+    assert "plasticity" in s.active_effects
+    fall, _ = _column(_plastic(phi, 2.0))
+    assert stand >= 0.9, stand  # elastic sag only (rho g H / E ~ 8 %, dynamic)
+    assert fall <= 0.6, fall
+
+
+def test_doubling_the_cohesion_doubles_the_height_that_stands():
+    """phi = 0: the column that collapses with c (H = 1.4 H_c) stands with 2 c (H = 0.7 H_c)."""
+    weak = _plastic(0.0, 1.4)
+    strong = nn.PlasticMaterial(youngs_modulus=5.0e4, poisson_ratio=0.3, density=RHO, friction_angle=0.0,
+                                cohesion=2.0 * weak.cohesion, friction=0.8)
+    h_weak, _ = _column(weak)
+    h_strong, _ = _column(strong)
+    assert h_weak <= 0.6 and h_strong >= 0.9, (h_weak, h_strong)
+
+
+def _drop(material):
+    b = newton.ModelBuilder()
+    nn.add_elastic_box(b, lower=(0, 0, 0.3), upper=(0.1, 0.1, 0.4), spacing=0.02, material=material)
+    b.add_ground_plane()
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    s0, s1 = m.state(), m.state()
+    for _ in range(90):
+        s.step(s0, s1, None, None, 1.0 / 60.0)
+        s0, s1 = s1, s0
+    q = s0.particle_q.numpy()
+    return float(np.ptp(q[:, 2])), s
+
+
+def test_dropped_block_keeps_a_dent_and_springs_back_below_yield():
+    """A 0.1 m block dropped from 0.3 m: the plastic one stays shorter; one that never reaches its yield
+    stress behaves exactly like the elastic one (the plasticity effect changes nothing below yield)."""
+    kw = dict(youngs_modulus=2.0e5, poisson_ratio=0.3, density=1000.0, damping=2.0e-3)
+    h_el, s_el = _drop(nn.ElasticMaterial(**kw))
+    h_pl, s_pl = _drop(nn.PlasticMaterial(**kw, friction_angle=20.0, cohesion=1.0e3))
+    h_hi, s_hi = _drop(nn.PlasticMaterial(**kw, friction_angle=20.0, cohesion=1.0e6))
+    assert "plasticity" not in s_el.active_effects and s_el.pipeline.get("plasticity") is None
+    assert s_el._fp.shape[0] == 1  # nothing allocated per particle without a plastic material
+    assert abs(h_el / 0.08 - 1.0) < 0.01, h_el  # springs back to its lattice height
+    assert h_hi == pytest.approx(h_el, rel=1e-6)
+    assert h_pl < 0.95 * h_el, (h_pl, h_el)  # measured 0.0655 vs 0.0798 m (an 18 % dent)
+
+
+@pytest.mark.parametrize("kw, culprit", [
+    (dict(friction_angle=75.0), "friction_angle"),
+    (dict(friction_angle=-5.0), "friction_angle"),
+    (dict(cohesion=-1.0), "cohesion"),
+    (dict(friction_angle=0.0, cohesion=0.0), "no strength"),
+    (dict(cohesion=float("nan")), "cohesion"),
+])
+def test_bad_plastic_material_names_the_culprit(kw, culprit):
+    with pytest.raises(ValueError, match=culprit):
+        nn.PlasticMaterial(**kw)
