@@ -1,14 +1,14 @@
 # SPDX-License-Identifier: Apache-2.0
 """What each optional effect of SolverNonlocalSPH costs, and whether costs add up (effects on demand).
 
-The bundled 3D dam break (``examples/scenes/dam_break.usda``: 2,250 particles, two crates) is run five ways, the
+The bundled 3D dam break with crates (``examples/scenes/dam_break_crates.usda``: 2,250 particles, two crates) is run five ways, the
 optional effects switched by the scene's own inputs and the solver config, never by hidden flags:
 
 - bare: inviscid water, crates as pushed-only bodies (``body_coupling="none"``): forces, pressure, advect;
 - +viscosity: water's 1 mPa s;
 - +body_reaction: the fluid pushes the crates back (explicit coupling);
 - +redistribution: the position-based particle redistribution (``redistribution=0.3``; off by default);
-- both: what the bundled scene runs (viscosity and body_reaction; the additivity check).
+- both: what the scene runs (viscosity and body_reaction; the additivity check).
 
 Each variant runs ``--frames`` frames of 1/30 s after one warm-up frame (kernel compilation excluded), on the same
 machine in one process, and reports wall time per frame, substeps, CG iterations and the launches per frame of
@@ -30,7 +30,7 @@ import warp as wp
 
 from _common import REPO_ROOT, machine_info, print_table, write_csv, write_json
 
-SCENE = REPO_ROOT / "examples" / "scenes" / "dam_break.usda"
+SCENE = REPO_ROOT / "examples" / "scenes" / "dam_break_crates.usda"
 
 
 def run(variant: str, frames: int, device: str) -> dict:

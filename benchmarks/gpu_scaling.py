@@ -71,11 +71,17 @@ def run_size(n_target: int, frames: int, device) -> dict:
         s0, s1 = s1, s0
     solver.stats()
     graph = None
+    graph_error = None
     if dev.is_cuda:
-        with wp.ScopedCapture(device=dev) as cap:
-            solver.step(s0, s1, None, None, dt)
-            solver.step(s1, s0, None, None, dt)
-        graph = cap.graph
+        try:  # a failed instantiation only shows at the first launch
+            with wp.ScopedCapture(device=dev) as cap:
+                solver.step(s0, s1, None, None, dt)
+                solver.step(s1, s0, None, None, dt)
+            graph = cap.graph
+            wp.capture_launch(graph)
+        except RuntimeError as e:
+            graph, graph_error = None, str(e)
+            print(f"  CUDA graph failed ({graph_error[:80]}...); stepping without a graph", flush=True)
     wp.synchronize()
     per_frame, subs, iters, derr = [], [], [], []
     for f in range(frames // 2):
@@ -109,6 +115,8 @@ def run_size(n_target: int, frames: int, device) -> dict:
     mem = solver.memory_bytes()
     return {
         "particles": n,
+        "cuda_graph": graph is not None,
+        "graph_error": graph_error,
         "spacing_m": dx,
         "build_s": build_s,
         "ms_per_frame_median": 1e3 * float(np.median(per_frame)),

@@ -4,8 +4,9 @@
 Each scene is plain USD authored with pxr and newton-nonlocal's schema helpers
 (:mod:`newton_nonlocal.usd.authoring`); open the ``.usda`` files to see the attributes.
 
-- ``dam_break.usda`` (the README's default scene): a water column in a tank with a fixed obstacle and two
-  dynamic rigid boxes that fall into the flow.
+- ``dam_break.usda`` (the README's default scene): a water column in a tank with a fixed obstacle.
+- ``dam_break_crates.usda``: the same with two light dynamic crates (400 kg/m^3) that fall into the flow and are
+  pushed by it (two-way coupling, experimental: the explicit coupling of light bodies is not stable, docs/sph.md).
 - ``elastic_bunny.usda``: Newton's bundled Stanford bunny (``assets/bunny.usdc``, copied from the newton wheel's
   ``examples/assets/bunny.usd``, scaled to 0.3 m and turned Z-up) filled with rubber, dropped on a ramp.
 - ``cloth_and_rod.usda``: a cloth Mesh pinned at two corners and a hanging rod (BasisCurves) beside a sphere.
@@ -54,8 +55,8 @@ def _ground(st):
     UsdPhysics.CollisionAPI.Apply(g.GetPrim())
 
 
-def dam_break():
-    st = _stage("dam_break.usda")
+def dam_break(name: str = "dam_break.usda", crates: bool = False):
+    st = _stage(name)
     define_physics_scene(st, fps=30.0, frames=60, rigidSolver="xpbd")
     water = define_particle_material(st, "/World/Looks/Water", "fluid", density=1000.0, viscosity=1.0e-3)
     col = UsdGeom.Cube.Define(st, "/World/WaterColumn")
@@ -73,8 +74,9 @@ def dam_break():
     _collider_box(st, "/World/Tank/WallY0", (0.8, -t, 0.8), (0.8 + 2 * t, t, 0.8))
     _collider_box(st, "/World/Tank/WallY1", (0.8, 0.6 + t, 0.8), (0.8 + 2 * t, t, 0.8))
     _collider_box(st, "/World/Obstacle", (1.0, 0.3, 0.1), (0.06, 0.1, 0.1))
-    _collider_box(st, "/World/Crate0", (1.3, 0.2, 0.45), (0.06, 0.06, 0.06), rigid=True, density=400.0)
-    _collider_box(st, "/World/Crate1", (1.3, 0.42, 0.65), (0.05, 0.05, 0.05), rigid=True, density=400.0)
+    if crates:
+        _collider_box(st, "/World/Crate0", (1.3, 0.2, 0.45), (0.06, 0.06, 0.06), rigid=True, density=400.0)
+        _collider_box(st, "/World/Crate1", (1.3, 0.42, 0.65), (0.05, 0.05, 0.05), rigid=True, density=400.0)
     st.GetRootLayer().Save()
 
 
@@ -156,6 +158,7 @@ def cloth_and_rod():
 
 if __name__ == "__main__":
     dam_break()
+    dam_break("dam_break_crates.usda", crates=True)
     elastic_bunny()
     cloth_and_rod()
     print("wrote", ", ".join(sorted(f for f in os.listdir(HERE) if f.endswith(".usda"))))

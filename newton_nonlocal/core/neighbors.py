@@ -1,9 +1,17 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Compact neighbour lists from a :class:`warp.HashGrid`, grouped by world (thesis sec. 6.4).
+"""Compact neighbour lists from a hashed linked-cell grid, grouped by world (thesis sec. 6.4).
 
-Particles of different worlds never see each other: the grid is built with the particle's world as
-its group. Lists have a fixed capacity per particle; overflow is counted on the device (never silently
-dropped without a trace) and reported by the solvers.
+Why not :class:`warp.HashGrid`: its build (a radix sort with temporary storage) cannot be captured inside
+:func:`warp.capture_while` - the conditional graph node of the solvers' substep loops fails to instantiate
+(measured on an H200 with Warp 1.19: "Graph creation error: invalid argument"; ``benchmarks/cuda_graph_probe.py``).
+The grid here is built by two plain kernels (clear the bucket heads, push every particle onto its bucket with an
+atomic exchange), so a whole step stays one CUDA graph. It also needs 12 B per particle instead of the HashGrid's
+fixed 16 MB of cell tables.
+
+Cells are cubes of the search radius; cell ``(ix, iy, iz)`` of world ``w`` is hashed into a table of a power of two
+>= 2 x the particle count. A bucket may hold several cells: a candidate is accepted only if its own cell is the one
+queried (so a particle is never listed twice) and its world is the querying particle's (replicated worlds never
+interact). Lists have a fixed capacity per particle; overflow is counted on the device and reported by the solvers.
 """
 
 from __future__ import annotations
@@ -13,9 +21,39 @@ import warp as wp
 __all__ = ["NeighborList", "build_neighbor_list"]
 
 
+@wp.func
+def cell_of(x: wp.vec3, inv_cell: float) -> wp.vec3i:
+    return wp.vec3i(int(wp.floor(x[0] * inv_cell)), int(wp.floor(x[1] * inv_cell)), int(wp.floor(x[2] * inv_cell)))
+
+
+@wp.func
+def cell_bucket(c: wp.vec3i, w: int, mask: int) -> int:
+    h = (c[0] * 73856093) ^ (c[1] * 19349663) ^ (c[2] * 83492791) ^ (w * 50331653)
+    return h & mask
+
+
+@wp.kernel
+def clear_heads(head: wp.array[wp.int32]):
+    head[wp.tid()] = -1
+
+
+@wp.kernel
+def insert_particles(x: wp.array[wp.vec3], active: wp.array[wp.int32], world: wp.array[wp.int32], inv_cell: float,
+                     mask: int, head: wp.array[wp.int32], nxt: wp.array[wp.int32]):
+    i = wp.tid()
+    if active[i] == 0:
+        nxt[i] = -1
+        return
+    b = cell_bucket(cell_of(x[i], inv_cell), world[i], mask)
+    nxt[i] = wp.atomic_exch(head, b, i)
+
+
 @wp.kernel
 def build_neighbor_list(
-    grid: wp.uint64,
+    head: wp.array[wp.int32],
+    nxt: wp.array[wp.int32],
+    mask: int,
+    inv_cell: float,
     x: wp.array[wp.vec3],
     active: wp.array[wp.int32],
     world: wp.array[wp.int32],
@@ -32,27 +70,35 @@ def build_neighbor_list(
         count[i] = 0
         return
     xi = x[i]
+    wi = world[i]
+    ci = cell_of(xi, inv_cell)
     n = int(0)
     lost = int(0)
-    q = wp.hash_grid_query(grid, xi, radius, world[i])
-    j = int(0)
-    while wp.hash_grid_query_next(q, j):
-        if j == i or active[j] == 0:
-            continue
-        if wp.length_sq(x[j] - xi) >= radius * radius:
-            continue
-        if n < capacity:
-            nbr[i * capacity + n] = j
-            n += 1
-        else:
-            lost += 1
+    r2 = radius * radius
+    for dz in range(-1, 2):
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                c = wp.vec3i(ci[0] + dx, ci[1] + dy, ci[2] + dz)
+                j = head[cell_bucket(c, wi, mask)]
+                while j >= 0:
+                    xj = x[j]
+                    if j != i and world[j] == wi and wp.length_sq(xj - xi) < r2:
+                        cj = cell_of(xj, inv_cell)
+                        if cj[0] == c[0] and cj[1] == c[1] and cj[2] == c[2]:
+                            if n < capacity:
+                                nbr[i * capacity + n] = j
+                                n += 1
+                            else:
+                                lost += 1
+                    j = nxt[j]
     count[i] = n
     if lost > 0:
         wp.atomic_max(overflow, 0, n + lost)
 
 
 class NeighborList:
-    """Hash grid plus fixed-capacity neighbour lists, rebuilt by :meth:`build` (graph-capturable).
+    """Linked-cell grid plus fixed-capacity neighbour lists, rebuilt by :meth:`build` (graph-capturable, also
+    inside ``wp.capture_while``).
 
     Args:
         count: number of particles (the model's particle count).
@@ -65,25 +111,32 @@ class NeighborList:
         overflow: ``(1,)`` int32, the largest neighbour count seen that did not fit (0 when none).
     """
 
-    def __init__(self, count: int, capacity: int, device, grid_dim: int = 128):
+    def __init__(self, count: int, capacity: int, device):
         self.capacity = int(capacity)
-        self.grid = wp.HashGrid(grid_dim, grid_dim, grid_dim, device=device)
-        self.grid.reserve(count, with_groups=True)
+        size = 1024
+        while size < 2 * max(count, 1):
+            size *= 2
+        self.mask = size - 1
+        self.head = wp.zeros(size, dtype=wp.int32, device=device)
+        self.next = wp.zeros(max(count, 1), dtype=wp.int32, device=device)
         self.nbr = wp.zeros(max(count, 1) * self.capacity, dtype=wp.int32, device=device)
         self.n = wp.zeros(max(count, 1), dtype=wp.int32, device=device)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
         self.device = device
 
     def build(self, x: wp.array, active: wp.array, world: wp.array, radius: float, launch=wp.launch):
-        self.grid.build(x, radius, groups=world)
+        inv_cell = 1.0 / float(radius)
+        launch(clear_heads, dim=self.head.shape[0], inputs=[self.head], device=self.device)
+        launch(insert_particles, dim=x.shape[0], inputs=[x, active, world, inv_cell, self.mask],
+               outputs=[self.head, self.next], device=self.device)
         launch(
             build_neighbor_list,
             dim=x.shape[0],
-            inputs=[self.grid.id, x, active, world, radius, self.capacity],
+            inputs=[self.head, self.next, self.mask, inv_cell, x, active, world, radius, self.capacity],
             outputs=[self.nbr, self.n, self.overflow],
             device=self.device,
         )
 
     @property
     def nbytes(self) -> int:
-        return self.nbr.capacity + self.n.capacity
+        return self.nbr.capacity + self.n.capacity + self.head.capacity + self.next.capacity

@@ -109,20 +109,26 @@ class SceneRunner:
         ``capture_while``) and replayed; a capture failure falls back to plain launches with a warning.
         """
         t0 = time.perf_counter()
+        ran = False
         if self.use_graph and self._graph is None:
+            # capture the frame's launches; a graph that cannot be instantiated only fails at its first launch
+            # (measured: wp.HashGrid.build inside capture_while, PD self-contact), before anything ran
             try:
                 with wp.ScopedCapture(device=self.device) as cap:
                     self._particle_frame()
+                wp.capture_launch(cap.graph)
                 self._graph = cap.graph
+                ran = True
             except Exception as e:  # noqa: BLE001 - report and run without a graph
                 import warnings
 
                 warnings.warn(f"SceneRunner: CUDA graph capture failed ({e}); stepping without a graph", stacklevel=2)
                 self.use_graph = False
-        if self._graph is not None:
-            wp.capture_launch(self._graph)
-        else:
-            self._particle_frame()
+        if not ran:
+            if self._graph is not None:
+                wp.capture_launch(self._graph)
+            else:
+                self._particle_frame()
         if self.rigid_solver is not None:  # the particles saw the start-of-frame poses; now the new ones
             self._rigid_frame()
             wp.copy(self.state.body_q, self._rs0.body_q)

@@ -10,7 +10,8 @@ Pass band: the card's 10 % relative RMS is not met by an honest model because th
 to the gate opening and floor friction; the issue's alternative is "no worse than SPlisHSPlasH DFSPH on
 the same set-up and spacing". Peer measured on the development machine with benchmarks/peers
 (pysplishsplash 2.19.0, DFSPH, free-slip, a/25): 12.54 % (the card's own earlier figure: 11.6 %).
-Ours at a/25, measured 2026-12-14 with the solver of this commit: 13.2 % (mean density error 0.19 %);
+Ours at a/25, measured 2026-12-14 with the solver of this commit: 13.3 % (mean density error 0.19 %; 13.2 % with
+the earlier HashGrid neighbour order: the front is sensitive to the order of the sums at the 0.2 pp level);
 an earlier version of the solver, whose hydrostatic pressure was wrong by up to 3.9x near the free
 surface, gave 12.2 %. The front runs ahead of the experiment from T ~ 1 on (no gate, no floor friction),
 as for every SPH code, and ours runs about 1 % further ahead than DFSPH. No time offset or factor is
@@ -80,7 +81,7 @@ def test_front_physics_and_invariants():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="front RMS 13.2 % vs SPlisHSPlasH DFSPH 12.5 % at a/25 (see module docstring)")
+@pytest.mark.xfail(strict=True, reason="front RMS 13.3 % vs SPlisHSPlasH DFSPH 12.5 % at a/25 (see module docstring)")
 def test_front_no_worse_than_dfsph():
     T, Z, rms, derr, m, mass0 = _result()
     assert rms <= SPLISHSPLASH_DFSPH_RMS_A25, f"front RMS {100 * rms:.2f} % vs DFSPH {100 * SPLISHSPLASH_DFSPH_RMS_A25} %"

@@ -674,7 +674,7 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         """Device bytes held by this solver and its effects, and per model particle (Newton's own model and
         state arrays are not included; benchmarks/gpu_scaling.py measures everything on the device)."""
         own = sum(a.capacity for a in vars(self).values() if isinstance(a, wp.array))
-        own += self.neighbors.nbytes + 8 * self._n  # + hash grid keys/indices (about 8 B per point)
+        own += self.neighbors.nbytes
         per_effect = {e.name: e.nbytes for e in self.pipeline.effects}
         total = own + sum(per_effect.values())
         return {"solver": own, "effects": per_effect, "total": total, "per_particle": total / max(self._n, 1)}
