@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import warp as wp
 
-__all__ = ["NeighborList", "build_neighbor_list"]
+__all__ = ["CellGrid", "NeighborList", "build_neighbor_list", "cell_bucket", "cell_of"]
 
 
 @wp.func
@@ -96,6 +96,31 @@ def build_neighbor_list(
         wp.atomic_max(overflow, 0, n + lost)
 
 
+class CellGrid:
+    """The hashed linked-cell grid alone (for kernels that walk the cells themselves, e.g. peridynamic
+    self-contact): ``head`` (bucket -> first particle, -1 empty), ``next`` (particle -> next in its bucket),
+    ``mask`` (table size - 1). A kernel visits the 27 cells around ``cell_of(x, inv_cell)`` and keeps candidate
+    ``j`` only if ``cell_of(x_j, inv_cell)`` is the visited cell (see :func:`build_neighbor_list`)."""
+
+    def __init__(self, count: int, device):
+        size = 1024
+        while size < 2 * max(count, 1):
+            size *= 2
+        self.mask = size - 1
+        self.head = wp.zeros(size, dtype=wp.int32, device=device)
+        self.next = wp.zeros(max(count, 1), dtype=wp.int32, device=device)
+        self.device = device
+
+    def build(self, x: wp.array, active: wp.array, world: wp.array, inv_cell: float, launch=wp.launch):
+        launch(clear_heads, dim=self.head.shape[0], inputs=[self.head], device=self.device)
+        launch(insert_particles, dim=x.shape[0], inputs=[x, active, world, float(inv_cell), self.mask],
+               outputs=[self.head, self.next], device=self.device)
+
+    @property
+    def nbytes(self) -> int:
+        return self.head.capacity + self.next.capacity
+
+
 class NeighborList:
     """Linked-cell grid plus fixed-capacity neighbour lists, rebuilt by :meth:`build` (graph-capturable, also
     inside ``wp.capture_while``).
@@ -113,12 +138,7 @@ class NeighborList:
 
     def __init__(self, count: int, capacity: int, device):
         self.capacity = int(capacity)
-        size = 1024
-        while size < 2 * max(count, 1):
-            size *= 2
-        self.mask = size - 1
-        self.head = wp.zeros(size, dtype=wp.int32, device=device)
-        self.next = wp.zeros(max(count, 1), dtype=wp.int32, device=device)
+        self.cells = CellGrid(count, device)
         self.nbr = wp.zeros(max(count, 1) * self.capacity, dtype=wp.int32, device=device)
         self.n = wp.zeros(max(count, 1), dtype=wp.int32, device=device)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
@@ -126,17 +146,16 @@ class NeighborList:
 
     def build(self, x: wp.array, active: wp.array, world: wp.array, radius: float, launch=wp.launch):
         inv_cell = 1.0 / float(radius)
-        launch(clear_heads, dim=self.head.shape[0], inputs=[self.head], device=self.device)
-        launch(insert_particles, dim=x.shape[0], inputs=[x, active, world, inv_cell, self.mask],
-               outputs=[self.head, self.next], device=self.device)
+        c = self.cells
+        c.build(x, active, world, inv_cell, launch=launch)
         launch(
             build_neighbor_list,
             dim=x.shape[0],
-            inputs=[self.head, self.next, self.mask, inv_cell, x, active, world, radius, self.capacity],
+            inputs=[c.head, c.next, c.mask, inv_cell, x, active, world, radius, self.capacity],
             outputs=[self.nbr, self.n, self.overflow],
             device=self.device,
         )
 
     @property
     def nbytes(self) -> int:
-        return self.nbr.capacity + self.n.capacity + self.head.capacity + self.next.capacity
+        return self.nbr.capacity + self.n.capacity + self.cells.nbytes

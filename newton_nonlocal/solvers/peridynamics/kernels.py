@@ -25,6 +25,7 @@ Notation, per particle ``i`` and bond ``b = (i -> j)`` of its horizon:
 import warp as wp
 
 from ...core.boundary import ShapeSet, shape_query, sweep_shape
+from ...core.neighbors import cell_bucket, cell_of
 
 # stats slots
 ST_NAN, ST_INVERTED, ST_ITER, ST_CONTACTS, ST_UPDATE, ST_SUBSTEPS, ST_PLASTIC = 0, 1, 2, 3, 4, 5, 6
@@ -443,7 +444,10 @@ def start_iterations(y0: wp.array[wp.vec3], scal: wp.array[float], y_buf: wp.arr
 
 @wp.kernel
 def self_contact(
-    grid: wp.uint64,
+    head: wp.array[wp.int32],
+    nxt: wp.array[wp.int32],
+    mask: int,
+    inv_cell: float,
     y_in: wp.array[wp.vec3],
     x_n: wp.array[wp.vec3],
     body: wp.array[wp.int32],
@@ -468,31 +472,40 @@ def self_contact(
         return
     dsum = wp.vec3(0.0)
     cnt = int(0)
-    q = wp.hash_grid_query(grid, yi, radius[i] + max_radius, world[i])
-    j = int(0)
-    while wp.hash_grid_query_next(q, j):
-        if j == i or body[j] == body[i] or active[j] == 0 or collide[j] == 0:
-            continue
-        dvec = yi - y_in[j]
-        d = wp.length(dvec)
-        rr = radius[i] + radius[j]
-        if d >= rr or d < 1.0e-12:
-            continue
-        n = dvec / d
-        wi = inv_mass[i]
-        wj = inv_mass[j]
-        share = wi / (wi + wj)
-        pen = (rr - d) * share
-        dn = pen * n
-        # friction: relative tangential motion over the step
-        rel = (yi - x_n[i]) - (y_in[j] - x_n[j])
-        rt = rel - wp.dot(rel, n) * n
-        lt = wp.length(rt)
-        mu = 0.5 * (fric[i] + fric[j])
-        if lt > 1.0e-12:
-            dn = dn - wp.min(1.0, mu * pen / lt) * share * rt
-        dsum += dn
-        cnt += 1
+    wi_ = world[i]
+    ci = cell_of(yi, inv_cell)
+    for c3 in range(27):
+        c = wp.vec3i(ci[0] + c3 % 3 - 1, ci[1] + (c3 // 3) % 3 - 1, ci[2] + c3 // 9 - 1)
+        j = head[cell_bucket(c, wi_, mask)]
+        while j >= 0:
+            jn = nxt[j]
+            cj = cell_of(y_in[j], inv_cell)
+            ok = cj[0] == c[0] and cj[1] == c[1] and cj[2] == c[2] and world[j] == wi_
+            if not ok or j == i or body[j] == body[i] or active[j] == 0 or collide[j] == 0:
+                j = jn
+                continue
+            dvec = yi - y_in[j]
+            d = wp.length(dvec)
+            rr = radius[i] + radius[j]
+            if d >= rr or d < 1.0e-12:
+                j = jn
+                continue
+            n = dvec / d
+            wi = inv_mass[i]
+            wj = inv_mass[j]
+            share = wi / (wi + wj)
+            pen = (rr - d) * share
+            dn = pen * n
+            # friction: relative tangential motion over the step
+            rel = (yi - x_n[i]) - (y_in[j] - x_n[j])
+            rt = rel - wp.dot(rel, n) * n
+            lt = wp.length(rt)
+            mu = 0.5 * (fric[i] + fric[j])
+            if lt > 1.0e-12:
+                dn = dn - wp.min(1.0, mu * pen / lt) * share * rt
+            dsum += dn
+            cnt += 1
+            j = jn
     if cnt > 0:
         wp.atomic_add(stats, ST_CONTACTS, float(cnt))
         if track_touch != 0:

@@ -15,6 +15,7 @@ from newton.solvers.experimental.coupled import CouplingInterface
 
 from ...core.boundary import build_shape_set
 from ...core.effects import Effect, Pipeline
+from ...core.neighbors import CellGrid
 from ...core.kernels import speed_max
 from ...core.pcg import PCG
 from . import kernels
@@ -161,8 +162,9 @@ class _SelfContact(Effect):
     def __init__(self, solver):
         super().__init__(solver)
         n, dev = solver._n, solver.device
-        self.grid = wp.HashGrid(128, 128, 128, device=dev)
-        self.grid.reserve(n, with_groups=True)
+        # linked cells of 2 r_max (wp.HashGrid.build cannot be captured inside the substep's capture_while)
+        self.cells = CellGrid(n, dev)
+        self.inv_cell = 1.0 / (2.0 * solver._r_max)
         self.tmp = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.y = wp.zeros(n, dtype=wp.vec3, device=dev)
 
@@ -171,10 +173,11 @@ class _SelfContact(Effect):
         e = s.pipeline.get("elasticity")
         dev = s.device
         self.launch(_copy_current, dim=s._n, inputs=[e.y_buf, e.scal, self.y], device=dev)
-        self.grid.build(self.y, 2.0 * s._r_max, groups=s._world)
+        c = self.cells
         for _ in range(s.config.contact_iterations):
+            c.build(self.y, s._active, s._world, self.inv_cell, launch=s.pipeline.launcher(self.name))
             self.launch(kernels.self_contact, dim=s._n,
-                        inputs=[self.grid.id, self.y, s._x_n, s._body, s._active, s._collide,
+                        inputs=[c.head, c.next, c.mask, self.inv_cell, self.y, s._x_n, s._body, s._active, s._collide,
                                 s.model.particle_inv_mass, s._radius, s._fric, s._world, s._r_max, s._stats,
                                 s._track_touch, s._body_touch],
                         outputs=[self.tmp], device=dev)
