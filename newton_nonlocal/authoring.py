@@ -276,6 +276,7 @@ def elastic_material_row(builder, material) -> int:
             # Drucker-Prager (PlasticMaterial); friction_angle < 0 marks a purely elastic row
             f"{PD}:material_friction_angle": float(getattr(material, "friction_angle", -1.0)),
             f"{PD}:material_cohesion": float(getattr(material, "cohesion", 0.0)),
+            f"{PD}:material_dp_match": 1 if getattr(material, "match", "compression") == "plane_strain" else 0,
         })
         rows[key] = int(r[f"{PD}:material_youngs_modulus"])
     return rows[key]

@@ -152,11 +152,18 @@ class PlasticMaterial(ElasticMaterial):
 
     Yield: ``sqrt(J2) + B I1 <= A`` on the Kirchhoff stress of the elastic part of the deformation (Hencky strain,
     compression negative), with ``A`` and ``B`` from the Mohr-Coulomb cohesion ``c`` and friction angle ``phi``
-    matched on the compression meridian (the outer cone):
+    matched (``match``) either on the compression meridian (the outer cone, default; same uniaxial compressive
+    strength as Mohr-Coulomb, right for columns, piles, impacts):
 
         A = 6 c cos(phi) / (sqrt(3) (3 - sin(phi))),   B = 2 sin(phi) / (sqrt(3) (3 - sin(phi)))
 
-    (``phi = 0``: von Mises with uniaxial yield stress ``2 c``). Beyond the cone the deviatoric strain is
+    (``phi = 0``: von Mises with uniaxial yield stress ``2 c``), or in plane strain (``match="plane_strain"``: the
+    same collapse loads as Mohr-Coulomb for walls, cuts and footings that are long in one direction):
+
+        A = 3 c / sqrt(9 + 12 tan(phi)^2),   B = tan(phi) / sqrt(9 + 12 tan(phi)^2).
+
+    Measured (tests/validation/test_plasticity.py): the outer cone made a phi = 30 deg vertical cut stand at 1.3 x
+    Rankine's critical height, outside card 16's band; plane-strain matching is the one to use there. Beyond the cone the deviatoric strain is
     returned radially (no dilatancy); beyond the apex in tension (``I1 > A / B``) the stress is returned to the
     apex. The plastic part moves the particle's reference neighbourhood (``F = F_e F_p``); the bond weights of the
     global step keep their rest lengths, so its matrix stays constant.
@@ -164,6 +171,7 @@ class PlasticMaterial(ElasticMaterial):
     Args (in addition to :class:`ElasticMaterial`'s):
         friction_angle: Mohr-Coulomb friction angle phi [deg], in [0, 60).
         cohesion: Mohr-Coulomb cohesion c [Pa], >= 0 (> 0 when ``friction_angle`` is 0).
+        match: ``"compression"`` (default) or ``"plane_strain"``: how the cone is matched to Mohr-Coulomb.
 
     Raises:
         ValueError naming the field: friction angle out of range, negative cohesion, no strength at all.
@@ -171,6 +179,7 @@ class PlasticMaterial(ElasticMaterial):
 
     friction_angle: float = 30.0
     cohesion: float = 0.0
+    match: str = "compression"
     name: str = "plastic"
 
     def __post_init__(self):
@@ -182,13 +191,24 @@ class PlasticMaterial(ElasticMaterial):
         c = _check(owner, "cohesion", self.cohesion, non_negative=True, unit="Pa")
         if phi == 0.0 and c == 0.0:
             raise ValueError(f"{owner}: friction_angle = 0 and cohesion = 0 give no strength at all; set one of them")
+        if self.match not in ("compression", "plane_strain"):
+            raise ValueError(f"{owner}.match = {self.match!r} must be 'compression' or 'plane_strain'")
 
     @property
     def drucker_prager(self) -> tuple[float, float]:
         """``(A [Pa], B [-])`` of the yield condition ``sqrt(J2) + B I1 <= A`` (see the class docstring)."""
-        phi = math.radians(self.friction_angle)
-        d = math.sqrt(3.0) * (3.0 - math.sin(phi))
-        return 6.0 * self.cohesion * math.cos(phi) / d, 2.0 * math.sin(phi) / d
+        return drucker_prager_constants(self.friction_angle, self.cohesion, self.match)
+
+
+def drucker_prager_constants(friction_angle: float, cohesion: float, match: str = "compression") -> tuple[float, float]:
+    """``(A [Pa], B [-])`` of ``sqrt(J2) + B I1 <= A`` from Mohr-Coulomb ``c`` [Pa], ``phi`` [deg] (see
+    :class:`PlasticMaterial`; the one place of this formula)."""
+    phi = math.radians(friction_angle)
+    if match == "plane_strain":
+        d = math.sqrt(9.0 + 12.0 * math.tan(phi) ** 2)
+        return 3.0 * cohesion / d, math.tan(phi) / d
+    d = math.sqrt(3.0) * (3.0 - math.sin(phi))
+    return 6.0 * cohesion * math.cos(phi) / d, 2.0 * math.sin(phi) / d
 
 
 RUBBER = ElasticMaterial(youngs_modulus=5.0e6, poisson_ratio=0.45, density=1100.0, damping=1.0e-3, name="rubber")

@@ -300,7 +300,7 @@ def _make_material(prim, model: str):
                   name=name)
         if model == "plastic":
             return PlasticMaterial(**kw, friction_angle=_get(prim, _MAT["frictionAngle"]),
-                                   cohesion=_get(prim, _MAT["cohesion"]))
+                                   cohesion=_get(prim, _MAT["cohesion"]), match=_get(prim, _MAT["dpMatch"]))
         return ElasticMaterial(**kw)
     except (ValueError, TypeError) as e:
         raise UsdSceneError(f"{prim.GetPath()}: {e}") from None

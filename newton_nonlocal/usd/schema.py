@@ -93,6 +93,9 @@ MATERIAL_ATTRS = (
                "Drucker-Prager cone matched on the compression meridian; granular: not released yet)."),
     SchemaAttr("cohesion", "float", 0.0, "Pa", "Mohr-Coulomb cohesion >= 0 (plastic; granular, wet sand: not "
                "released yet). Uniaxial compressive strength 2 c cos(phi) / (1 - sin(phi))."),
+    SchemaAttr("dpMatch", "token", "compression", "-", "How the Drucker-Prager cone is matched to Mohr-Coulomb "
+               "(plastic): compression (outer cone; columns, piles, impacts) or plane_strain (walls, cuts, footings).",
+               tokens=("compression", "plane_strain")),
     SchemaAttr("relaxationTime", "float", 0.1, "s", "Maxwell relaxation time (viscoelastic; not released yet)."),
 )
 

@@ -418,14 +418,15 @@ def test_plastic_material_from_usd(tmp_path):
     """nonlocal:model = "plastic" with frictionAngle and cohesion becomes a PlasticMaterial: the peridynamics
     solver runs the plasticity effect."""
     src = _minimal(tmp_path, model="plastic", material_kw={"youngsModulus": 5.0e4, "frictionAngle": 25.0,
-                                                           "cohesion": 800.0})
+                                                           "cohesion": 800.0, "dpMatch": "plane_strain"})
     scene = import_usd(src)
     (body,) = scene.bodies
     assert body.solver == "pd"
     runner = SceneRunner(scene, "cpu")
     assert "plasticity" in runner.effects["pd"]
     dp = runner.solvers["pd"]._dp.numpy()
-    a, bb = nn.PlasticMaterial(youngs_modulus=5.0e4, friction_angle=25.0, cohesion=800.0).drucker_prager
+    a, bb = nn.PlasticMaterial(youngs_modulus=5.0e4, friction_angle=25.0, cohesion=800.0,
+                               match="plane_strain").drucker_prager
     assert dp[0, 0] == pytest.approx(a, rel=1e-5) and dp[0, 1] == pytest.approx(bb, rel=1e-5)
 
 

@@ -111,3 +111,59 @@ def test_dropped_block_keeps_a_dent_and_springs_back_below_yield():
 def test_bad_plastic_material_names_the_culprit(kw, culprit):
     with pytest.raises(ValueError, match=culprit):
         nn.PlasticMaterial(**kw)
+
+
+# ------------------------------------------------------------------ card 16: unsupported vertical cut
+# Card 16 (Rankine 1857, Terzaghi 1943, Taylor 1948): a vertical wall of cohesive soil on a rough base, soil behind
+# it, the face released at t = 0. Rankine's critical height H_c = 4 c / gamma tan(45 deg + phi / 2); pass band of
+# the card: the largest standing wall lies in [2.67, 4.0] (c / gamma) tan(45 + phi / 2) = [0.67, 1.0] H_c, and
+# doubles with c. Set-up here: a 0.8 x 0.12 x 0.4 m block (spacing 4 cm, 600 particles, E = 50 kPa, nu = 0.3)
+# against a back wall, between two frictionless side walls (plane strain), rough floor (friction 1), cone matched in
+# plane strain, 0.75 s. "Stands" = the free face moved less than 0.1 H. Measured (face displacement / H):
+#
+#     H / H_c     0.5    0.67   0.8    0.9    1.0    1.3    2.0
+#     phi = 0     0.030  0.057  0.109  0.221  0.344  0.711  -
+#     phi = 30    0.024  0.044  0.069  -      0.121  0.205  0.332
+#
+# so the observed critical height is 0.67-0.8 H_c at phi = 0 (Taylor's 3.83 c / gamma = 0.96 H_c is not matched
+# within 10 %) and 0.8-1.0 H_c at phi = 30 deg; with the compression-meridian cone the phi = 30 wall still stood at
+# 1.3 H_c (face 0.037 H), outside the band.
+
+def _cut(phi, cohesion, H=0.4, dx=0.04, frames=45):
+    import warp as wp
+
+    mat = nn.PlasticMaterial(youngs_modulus=5.0e4, poisson_ratio=0.3, density=RHO, friction_angle=phi,
+                             cohesion=cohesion, friction=1.0, match="plane_strain")
+    b = newton.ModelBuilder()
+    L, W, t = 2.0 * H, 3 * dx, 0.05
+    nn.add_elastic_box(b, lower=(0, 0, 0), upper=(L, W, H), spacing=dx, material=mat)
+    b.add_ground_plane()
+    for c, h in [((-t, W / 2, H), (t, W, H)), ((L / 2, -t, H), (L, t, H)), ((L / 2, W + t, H), (L, t, H))]:
+        b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2])
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    s0, s1 = m.state(), m.state()
+    q0 = s0.particle_q.numpy().copy()
+    for _ in range(frames):
+        s.step(s0, s1, None, None, 1.0 / 60.0)
+        s0, s1 = s1, s0
+    assert s.stats()["nan"] == 0
+    face = q0[:, 0] > L - dx
+    return float(np.max(s0.particle_q.numpy()[face, 0] - q0[face, 0])) / H
+
+
+def _rankine_c(phi, ratio, H=0.4):
+    """Cohesion for which H = ratio x Rankine's critical height."""
+    return H * RHO * G / (ratio * 4.0 * math.tan(math.radians(45.0 + phi / 2.0)))
+
+
+@pytest.mark.parametrize("phi", [0.0, 30.0])
+def test_vertical_cut_critical_height_in_the_card_16_band(phi):
+    assert _cut(phi, _rankine_c(phi, 0.67)) < 0.1  # stands at the band's lower edge
+    assert _cut(phi, _rankine_c(phi, 1.0)) > 0.1  # fails at Rankine's height (the band's upper edge)
+
+
+def test_vertical_cut_height_doubles_with_cohesion_and_dry_sand_collapses():
+    c = _rankine_c(0.0, 1.0)
+    assert _cut(0.0, c) > 0.1 and _cut(0.0, 2.0 * c) < 0.1
+    assert _cut(30.0, 0.0) > 0.2  # dry (c = 0): the face slumps

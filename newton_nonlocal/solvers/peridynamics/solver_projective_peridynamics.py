@@ -16,6 +16,7 @@ from newton.solvers.experimental.coupled import CouplingInterface
 from ...core.boundary import build_shape_set
 from ...core.effects import Effect, Pipeline
 from ...core.neighbors import CellGrid
+from ...materials import drucker_prager_constants
 from ...core.kernels import speed_max
 from ...core.pcg import PCG
 from . import kernels
@@ -216,11 +217,7 @@ class _Plasticity(Effect):
                     outputs=[s._fp, s._stats], device=s.device)
 
     def apply(self, ctx):
-        pass  # runs inside the elasticity iterations (project)
-
-    @property
-    def nbytes(self) -> int:
-        return self.solver._fp.capacity + self.solver._dp.capacity
+        pass  # runs inside the elasticity iterations (project); F_p and the yield constants belong to the solver
 
 
 def build_bond_lists(rest: wp.array, world: wp.array, body: wp.array, active: wp.array, horizon: np.ndarray, device):
@@ -415,7 +412,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         - frequency ``pd:material``: ``material_youngs_modulus`` [Pa], ``material_poisson_ratio`` [-],
           ``material_density`` [kg/m^3], ``material_damping`` [s], ``material_deviatoric_fraction`` [-],
           ``material_friction`` [-], ``material_friction_angle`` [deg] and ``material_cohesion`` [Pa] (Drucker-Prager
-          plasticity; a negative friction angle, the default, marks an elastic row);
+          plasticity; a negative friction angle, the default, marks an elastic row), ``material_dp_match`` (0 compression
+          meridian, 1 plane strain);
         - frequency ``pd:body``: ``body_kind`` (3 solid, 2 shell, 1 rod), ``body_spacing`` [m], ``body_horizon``
           (horizon in spacings its bonds were authored with, 0 = the solver builds them);
         - frequency ``pd:bond``: ``bond_a``, ``bond_b`` (particle indices of an unordered bond, offset by
@@ -437,6 +435,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                                             dtype=wp.float32, namespace=NAMESPACE))
         builder.add_custom_attribute(CA(name="material_friction_angle", frequency=f"{NAMESPACE}:material",
                                         dtype=wp.float32, namespace=NAMESPACE, default=-1.0))
+        builder.add_custom_attribute(CA(name="material_dp_match", frequency=f"{NAMESPACE}:material",
+                                        dtype=wp.int32, namespace=NAMESPACE, default=0))
         builder.add_custom_attribute(CA(name="body_kind", frequency=f"{NAMESPACE}:body", dtype=wp.int32,
                                         namespace=NAMESPACE))
         builder.add_custom_attribute(CA(name="body_spacing", frequency=f"{NAMESPACE}:body", dtype=wp.float32,
@@ -504,6 +504,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         friction = ns.material_friction.numpy()
         phi = ns.material_friction_angle.numpy() if hasattr(ns, "material_friction_angle") else -np.ones(len(E))
         cohesion = ns.material_cohesion.numpy() if hasattr(ns, "material_cohesion") else np.zeros(len(E))
+        dp_match = ns.material_dp_match.numpy() if hasattr(ns, "material_dp_match") else np.zeros(len(E), np.int32)
         kinds = ns.body_kind.numpy()
         spacings = ns.body_spacing.numpy()
         horizons = ns.body_horizon.numpy() if hasattr(ns, "body_horizon") else np.zeros(len(kinds))
@@ -603,11 +604,10 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
             dp[:, 0] = -1.0
             for m in plastic_rows:
                 sel = plastic_p & (material == m)
-                ph = math.radians(float(phi[m]))
-                d = math.sqrt(3.0) * (3.0 - math.sin(ph))
+                a_, b_ = drucker_prager_constants(float(phi[m]), float(cohesion[m]),
+                                                  "plane_strain" if dp_match[m] == 1 else "compression")
                 e_, nu_ = float(E[m]), float(nu[m])
-                dp[sel] = (6.0 * float(cohesion[m]) * math.cos(ph) / d, 2.0 * math.sin(ph) / d,
-                           e_ / (2.0 * (1.0 + nu_)), e_ * nu_ / ((1.0 + nu_) * (1.0 - 2.0 * nu_)))
+                dp[sel] = (a_, b_, e_ / (2.0 * (1.0 + nu_)), e_ * nu_ / ((1.0 + nu_) * (1.0 - 2.0 * nu_)))
             self._dp = wp.array(dp.astype(np.float32), dtype=wp.vec4, device=dev)
             self._fp = wp.array(np.tile(np.eye(3, dtype=np.float32), (n, 1, 1)), dtype=wp.mat33, device=dev)
         else:
