@@ -273,6 +273,7 @@ def elastic_material_row(builder, material) -> int:
             f"{PD}:material_damping": material.damping,
             f"{PD}:material_deviatoric_fraction": material.deviatoric_fraction,
             f"{PD}:material_friction": material.friction,
+            f"{PD}:material_critical_stretch": float(getattr(material, "critical_stretch", 0.0)),
             # Drucker-Prager (PlasticMaterial); friction_angle < 0 marks a purely elastic row
             f"{PD}:material_friction_angle": float(getattr(material, "friction_angle", -1.0)),
             f"{PD}:material_cohesion": float(getattr(material, "cohesion", 0.0)),

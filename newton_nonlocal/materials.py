@@ -97,6 +97,9 @@ class ElasticMaterial:
             continuum's (card-10 cantilever, 4 particles thick, first bending frequency / Euler-Bernoulli: 0.953 at
             0, 1.047 at 1/3, 1.143 at 2/3; benchmarks/pd_cantilever.py). Default 2/3 (mu = lambda, the thesis').
         friction: Coulomb friction coefficient against solids and other bodies [-].
+        critical_stretch: fracture (Silling & Askari 2005): a bond stretched beyond this relative elongation breaks
+            for good [-], 0 (default) = unbreakable. From a fracture energy ``G_c`` [J/m^2] of a solid:
+            :meth:`critical_stretch_from_fracture_energy`.
         name: label used in messages.
 
     Raises:
@@ -111,6 +114,7 @@ class ElasticMaterial:
     damping: float = 0.0
     deviatoric_fraction: float = 2.0 / 3.0
     friction: float = 0.5
+    critical_stretch: float = 0.0
     name: str = "elastic"
 
     def __post_init__(self):
@@ -129,6 +133,18 @@ class ElasticMaterial:
         if not (0.0 <= b <= 1.0):
             raise ValueError(f"{owner}.deviatoric_fraction = {b} must be in [0, 1]")
         _check(owner, "friction", self.friction, non_negative=True, unit="-")
+        sc = _check(owner, "critical_stretch", self.critical_stretch, non_negative=True, unit="-")
+        if sc > 10.0:
+            raise ValueError(f"{owner}.critical_stretch = {sc} is a relative elongation (0.01 = 1 %), not a length")
+
+    @staticmethod
+    def critical_stretch_from_fracture_energy(fracture_energy: float, youngs_modulus: float, poisson_ratio: float,
+                                             horizon: float) -> float:
+        """Critical stretch ``s_c = sqrt(5 G_c / (9 K delta))`` of a 3D bond-based peridynamic solid (Silling &
+        Askari 2005) from the fracture energy ``G_c`` [J/m^2], bulk modulus ``K`` [Pa] and horizon ``delta`` [m]
+        (``horizon_ratio x spacing``)."""
+        k = youngs_modulus / (3.0 * (1.0 - 2.0 * poisson_ratio))
+        return math.sqrt(5.0 * fracture_energy / (9.0 * k * horizon))
 
     @property
     def shear_modulus(self) -> float:

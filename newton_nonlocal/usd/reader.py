@@ -297,7 +297,7 @@ def _make_material(prim, model: str):
         kw = dict(youngs_modulus=_get(prim, _MAT["youngsModulus"]), poisson_ratio=_get(prim, _MAT["poissonsRatio"]),
                   density=_get(prim, _MAT["density"]), damping=_get(prim, _MAT["damping"]),
                   deviatoric_fraction=_get(prim, _MAT["deviatoricFraction"]), friction=_get(prim, _MAT["friction"]),
-                  name=name)
+                  critical_stretch=_get(prim, _MAT["criticalStretch"]), name=name)
         if model == "plastic":
             return PlasticMaterial(**kw, friction_angle=_get(prim, _MAT["frictionAngle"]),
                                    cohesion=_get(prim, _MAT["cohesion"]), match=_get(prim, _MAT["dpMatch"]))

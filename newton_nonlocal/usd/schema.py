@@ -89,6 +89,8 @@ MATERIAL_ATTRS = (
                "in [0, 1]; sets bending stiffness of shells and rods (elastic, cloth, rod, plastic)."),
     SchemaAttr("friction", "float", 0.5, "-", "Coulomb friction against solids and other bodies (elastic, cloth, "
                "rod, plastic, granular)."),
+    SchemaAttr("criticalStretch", "float", 0.0, "-", "Fracture: a bond stretched beyond this relative elongation "
+               "breaks for good; 0 = unbreakable (elastic, cloth, rod, plastic)."),
     SchemaAttr("frictionAngle", "float", 30.0, "deg", "Mohr-Coulomb friction angle in [0, 60) (plastic: the "
                "Drucker-Prager cone matched on the compression meridian; granular: not released yet)."),
     SchemaAttr("cohesion", "float", 0.0, "Pa", "Mohr-Coulomb cohesion >= 0 (plastic; granular, wet sand: not "

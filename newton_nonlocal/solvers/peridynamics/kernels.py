@@ -28,7 +28,7 @@ from ...core.boundary import ShapeSet, shape_query, sweep_shape
 from ...core.neighbors import cell_bucket, cell_of
 
 # stats slots
-ST_NAN, ST_INVERTED, ST_ITER, ST_CONTACTS, ST_UPDATE, ST_SUBSTEPS, ST_PLASTIC = 0, 1, 2, 3, 4, 5, 6
+ST_NAN, ST_INVERTED, ST_ITER, ST_CONTACTS, ST_UPDATE, ST_SUBSTEPS, ST_PLASTIC, ST_BROKEN = 0, 1, 2, 3, 4, 5, 6, 7
 # iteration scalars: 0 iteration k, 1 omega, 2 max update of the last iteration [m]
 SC_K, SC_OMEGA, SC_UPDATE = 0, 1, 2
 
@@ -293,6 +293,8 @@ def local_step(
             diag = mass[i] * inv_h * inv_h
             for b in range(bond_start[i], bond_start[i + 1]):
                 j = bond_j[b]
+                if j == i:  # broken bond
+                    continue
                 r = wp.length(bond_xi[b])
                 w = 2.0 * vol[i] * vol[j] / (r * r)
                 diag += w * (coef_sum(cf) * (1.0 + damp[i] * inv_h) + coef_sum(coef[j]) * (1.0 + damp[j] * inv_h))
@@ -390,6 +392,8 @@ def jacobi_step(
     xni = x_n[i]
     for b in range(bond_start[i], bond_start[i + 1]):
         j = bond_j[b]
+        if j == i:  # broken bond
+            continue
         yj = y_buf[c, j]
         Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h, fp, plastic)
         diag += Kij
@@ -622,6 +626,8 @@ def global_rhs(
         xni = x_n[i]
         for b in range(bond_start[i], bond_start[i + 1]):
             j = bond_j[b]
+            if j == i:  # broken bond
+                continue
             yj = y_buf[c, j]
             Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h, fp, plastic)
             diag += Kij
@@ -666,6 +672,8 @@ def global_matvec(
         off = wp.vec3(0.0)
         for b in range(bond_start[i], bond_start[i + 1]):
             j = bond_j[b]
+            if j == i:  # broken bond
+                continue
             r = wp.length(bond_xi[b])
             w = 2.0 * vol[i] * vol[j] / (r * r)
             Kij = w * (coef_sum(coef[i]) * (1.0 + damp[i] * inv_h) + coef_sum(coef[j]) * (1.0 + damp[j] * inv_h))
@@ -733,6 +741,8 @@ def residual_and_energy(
     Gi = G[i]
     for b in range(bond_start[i], bond_start[i + 1]):
         j = bond_j[b]
+        if j == i:  # broken bond
+            continue
         xi = bond_xi[b]
         Y = y_buf[c, j] - yi
         Kij, t = bond_rhs(i, j, xi, Y, x_n[j] - x_n[i], vol, coef, damp, F, G, inv_h, fp, plastic)
@@ -1178,3 +1188,49 @@ def plastic_update(
                  wp.clamp(sp[1], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN),
                  wp.clamp(sp[2], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN))
     fp[i] = Up * wp.diag(sp) * wp.transpose(Vp)
+
+
+@wp.kernel
+def break_bonds(
+    x: wp.array[wp.vec3],
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    active: wp.array[wp.int32],
+    critical_stretch: wp.array[float],
+    stats: wp.array[float],
+):
+    """Fracture (peridynamic critical stretch, Silling & Askari 2005): a bond whose stretch ``|y_j - y_i| / |xi| - 1``
+    exceeds the smaller critical stretch of its two particles (both > 0) breaks for good. A broken bond of ``i``
+    points to ``i`` itself (``bond_j[b] = i``), which every bond loop skips; both directions decide on the same
+    stretch, so they break together. ``stats[ST_BROKEN]`` counts bond directions broken."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    sci = critical_stretch[i]
+    if sci <= 0.0:
+        return
+    xi0 = x[i]
+    for b in range(bond_start[i], bond_start[i + 1]):
+        j = bond_j[b]
+        if j == i:
+            continue
+        scj = critical_stretch[j]
+        if scj <= 0.0:
+            continue
+        r = wp.length(bond_xi[b])
+        if wp.length(x[j] - xi0) > (1.0 + wp.min(sci, scj)) * r:
+            bond_j[b] = i
+            wp.atomic_add(stats, ST_BROKEN, 1.0)
+
+
+@wp.kernel
+def bond_damage(bond_start: wp.array[wp.int32], bond_j: wp.array[wp.int32], damage: wp.array[float]):
+    """Damage of each particle: the fraction of its bonds that broke (0 intact, 1 fully detached)."""
+    i = wp.tid()
+    n = bond_start[i + 1] - bond_start[i]
+    broken = int(0)
+    for b in range(bond_start[i], bond_start[i + 1]):
+        if bond_j[b] == i:
+            broken += 1
+    damage[i] = float(broken) / float(wp.max(n, 1))

@@ -186,6 +186,26 @@ class _SelfContact(Effect):
         self.launch(_write_current, dim=s._n, inputs=[self.y, e.scal, e.y_buf], device=dev)
 
 
+class _Fracture(Effect):
+    """Bond breaking by critical stretch after each substep, then the shape matrices of the intact bonds; on when some
+    material has ``critical_stretch > 0``."""
+
+    name = "fracture"
+
+    def __init__(self, solver):
+        super().__init__(solver)
+        self.w0 = wp.zeros(solver._n, dtype=float, device=solver.device)
+
+    def apply(self, ctx):
+        s = self.solver
+        self.launch(kernels.break_bonds, dim=s._n,
+                    inputs=[ctx.x, s._bond_start, s._bond_j, s._bond_xi, s._active, s._critical_stretch],
+                    outputs=[s._stats], device=s.device)
+        self.launch(kernels.shape_matrices, dim=s._n,
+                    inputs=[s.rest_q, s._bond_start, s._bond_j, s._vol, s.config.regularization],
+                    outputs=[s._bond_xi, s._kinv, self.w0], device=s.device)
+
+
 class _Finalize(Effect):
     """Swept collision against solids, friction and the velocity update; always on."""
 
@@ -287,7 +307,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
     particles with ``pd:attach_body >= 0`` follow that Newton body.
 
     Per :meth:`step` (``Config.substeps`` times): ``inertia`` -> ``elasticity`` -> [``self_contact``] ->
-    ``finalize``, with [``plasticity``] inside the elasticity iterations; see :attr:`active_effects`. The step launches a fixed kernel sequence (graph-capturable);
+    ``finalize`` -> [``fracture``], with [``plasticity``] inside the elasticity iterations; see :attr:`active_effects`. The step launches a fixed kernel sequence (graph-capturable);
     with ``tolerance > 0`` the iteration count is decided on the device.
 
     Args:
@@ -413,7 +433,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
           ``material_density`` [kg/m^3], ``material_damping`` [s], ``material_deviatoric_fraction`` [-],
           ``material_friction`` [-], ``material_friction_angle`` [deg] and ``material_cohesion`` [Pa] (Drucker-Prager
           plasticity; a negative friction angle, the default, marks an elastic row), ``material_dp_match`` (0 compression
-          meridian, 1 plane strain);
+          meridian, 1 plane strain), ``material_critical_stretch`` [-] (fracture; 0 = unbreakable);
         - frequency ``pd:body``: ``body_kind`` (3 solid, 2 shell, 1 rod), ``body_spacing`` [m], ``body_horizon``
           (horizon in spacings its bonds were authored with, 0 = the solver builds them);
         - frequency ``pd:bond``: ``bond_a``, ``bond_b`` (particle indices of an unordered bond, offset by
@@ -430,7 +450,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         builder.add_custom_frequency(ModelBuilder.CustomFrequency(name="material", namespace=NAMESPACE))
         builder.add_custom_frequency(ModelBuilder.CustomFrequency(name="body", namespace=NAMESPACE))
         for name in ("youngs_modulus", "poisson_ratio", "density", "damping", "deviatoric_fraction", "friction",
-                     "cohesion"):
+                     "cohesion", "critical_stretch"):
             builder.add_custom_attribute(CA(name=f"material_{name}", frequency=f"{NAMESPACE}:material",
                                             dtype=wp.float32, namespace=NAMESPACE))
         builder.add_custom_attribute(CA(name="material_friction_angle", frequency=f"{NAMESPACE}:material",
@@ -504,6 +524,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         friction = ns.material_friction.numpy()
         phi = ns.material_friction_angle.numpy() if hasattr(ns, "material_friction_angle") else -np.ones(len(E))
         cohesion = ns.material_cohesion.numpy() if hasattr(ns, "material_cohesion") else np.zeros(len(E))
+        crit = ns.material_critical_stretch.numpy() if hasattr(ns, "material_critical_stretch") else np.zeros(len(E))
         dp_match = ns.material_dp_match.numpy() if hasattr(ns, "material_dp_match") else np.zeros(len(E), np.int32)
         kinds = ns.body_kind.numpy()
         spacings = ns.body_spacing.numpy()
@@ -673,6 +694,11 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         if cfg.self_collision and bodies_per_world > 1:
             self.pipeline.add(_SelfContact(self))
         self.pipeline.add(_Finalize(self))
+        sc = np.where(pd, crit[np.where(pd, material, 0)], 0.0)
+        self._fracture = bool(np.any(sc > 0.0))
+        if self._fracture:
+            self._critical_stretch = wp.array(sc.astype(np.float32), dtype=float, device=dev)
+            self.pipeline.add(_Fracture(self))
 
     def _authored_bonds(self, ns, pd, body, n):
         """CSR ``(start, j)`` of the bonds authored as ``pd:bond`` rows (both directions), or None."""
@@ -760,7 +786,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         Keys: ``iterations`` (total over substeps), ``last_update`` (largest particle move of the last sweep,
         in spacings), ``inverted`` (particle-iterations that met a reflected neighbourhood and were recovered),
         ``nan`` (non-finite positions met), ``contacts`` (body-body contact pairs), ``substeps``, ``plastic``
-        (particle-substeps that yielded; 0 without plastic materials).
+        (particle-iterations that yielded; 0 without plastic materials), ``broken`` (bond directions broken in
+        the last step; fracture).
         """
         st = self._stats.numpy()
         return {
@@ -771,6 +798,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
             "contacts": int(st[kernels.ST_CONTACTS]),
             "substeps": int(st[kernels.ST_SUBSTEPS]),
             "plastic": int(st[kernels.ST_PLASTIC]),
+            "broken": int(st[kernels.ST_BROKEN]),
         }
 
     def _evaluate(self, y: wp.array | None, h: float):
@@ -790,6 +818,13 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                           self._fp, self._plastic],
                   outputs=[self._out], device=dev)
         return self._out.numpy()
+
+    def damage(self) -> np.ndarray:
+        """``(n,)`` fraction of each particle's bonds that have broken (0 intact, 1 detached; reads the device)."""
+        d = wp.zeros(self._n, dtype=float, device=self.device)
+        wp.launch(kernels.bond_damage, dim=self._n, inputs=[self._bond_start, self._bond_j], outputs=[d],
+                  device=self.device)
+        return d.numpy()
 
     def deformation_gradients(self, state) -> wp.array:
         """``(n,)`` ``wp.mat33`` nonlocal deformation gradients of ``state.particle_q`` (after inversion recovery; the
