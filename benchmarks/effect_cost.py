@@ -66,7 +66,7 @@ def run(variant: str, frames: int, device: str) -> dict:
             "launches_per_frame": launches}
 
 
-def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False) -> dict:
+def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False, fracture: bool = False) -> dict:
     """SolverProjectivePeridynamics: two rubber blocks dropped on each other (two bodies in one world, so
     ``self_contact`` runs unless switched off). ``plastic``: the same rubber as a PlasticMaterial whose cohesion
     (1 GPa) is never reached, so the flow is the elastic one and the difference is the plasticity effect's cost."""
@@ -77,6 +77,8 @@ def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False
     import newton_nonlocal as nn
 
     mat = nn.RUBBER
+    if fracture:  # a critical stretch of 900 % is never reached: the difference is the fracture effect's cost
+        mat = nn.ElasticMaterial(**{**asdict(nn.RUBBER), "name": "rubber_breakable"}, critical_stretch=9.0)
     if plastic:
         mat = nn.PlasticMaterial(**{**asdict(nn.RUBBER), "name": "rubber_plastic"}, friction_angle=30.0, cohesion=1e9)
     b = newton.ModelBuilder()
@@ -98,7 +100,7 @@ def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False
     wp.synchronize()
     wall = time.perf_counter() - t0
     return {"variant": "pd two blocks" + ("" if self_collision else ", self_collision=False")
-            + (", plastic (never yields)" if plastic else ""),
+            + (", plastic (never yields)" if plastic else "") + (", fracture (never breaks)" if fracture else ""),
             "effects": " ".join(s.active_effects), "frames": frames, "wall_ms_per_frame": 1e3 * wall / frames,
             "substeps_per_frame": sub / frames, "cg_iterations_per_frame": float("nan"),
             "ms_per_substep": 1e3 * wall / max(sub, 1), "particles": m.particle_count}
@@ -119,10 +121,11 @@ def main(argv=None) -> int:
     for r in rows:
         r["extra_ms_per_substep"] = r["ms_per_substep"] - bare
     pd_rows = [run_pd(False, a.frames, a.device), run_pd(True, a.frames, a.device),
-               run_pd(True, a.frames, a.device, plastic=True)]
+               run_pd(True, a.frames, a.device, plastic=True), run_pd(True, a.frames, a.device, fracture=True)]
     pd_rows[0]["extra_ms_per_substep"] = 0.0
     pd_rows[1]["extra_ms_per_substep"] = pd_rows[1]["ms_per_substep"] - pd_rows[0]["ms_per_substep"]
     pd_rows[2]["extra_ms_per_substep"] = pd_rows[2]["ms_per_substep"] - pd_rows[1]["ms_per_substep"]
+    pd_rows[3]["extra_ms_per_substep"] = pd_rows[3]["ms_per_substep"] - pd_rows[1]["ms_per_substep"]
     print_table(rows, [("variant", "variant", "s"), ("effects", "effects", "s"),
                        ("wall_ms_per_frame", "ms/frame", ".1f"), ("substeps_per_frame", "substeps", ".1f"),
                        ("cg_iterations_per_frame", "CG it", ".0f"), ("ms_per_substep", "ms/substep", ".2f"),
