@@ -78,7 +78,7 @@ def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False
 
     mat = nn.RUBBER
     if fracture:  # a critical stretch of 900 % is never reached: the difference is the fracture effect's cost
-        mat = nn.ElasticMaterial(**{**asdict(nn.RUBBER), "name": "rubber_breakable"}, critical_stretch=9.0)
+        mat = nn.ElasticMaterial(**{**asdict(nn.RUBBER), "name": "rubber_breakable", "critical_stretch": 9.0})
     if plastic:
         mat = nn.PlasticMaterial(**{**asdict(nn.RUBBER), "name": "rubber_plastic"}, friction_angle=30.0, cohesion=1e9)
     b = newton.ModelBuilder()
