@@ -17,6 +17,8 @@ EXAMPLES = [
     ("example_squashed_bunny.py", ["--num-frames", "120"]),
     ("example_cloth_drape.py", ["--num-frames", "60"]),
     ("example_twisting_rod.py", ["--num-frames", "60"]),
+    ("example_plastic_dent.py", ["--num-frames", "90"]),
+    ("example_breaking_bar.py", ["--num-frames", "60"]),
 ]
 
 
