@@ -12,6 +12,7 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
 3. ``pd_cantilever.py``: card 10, first bending frequency for three deviatoric fractions
    (``docs/data/pd_cantilever_frequency.csv``; the static sag, ~30 min more, is ``pd_cantilever.py --static --docs``);
 4. ``effect_cost.py``: what each optional SolverNonlocalSPH effect costs and whether the costs add up;
+4b. ``pd_plastic_cost.py``: the Drucker-Prager column's collapse against iterations, substeps and spacing;
 5. ``peers_side_by_side.py --case A``: SPlisHSPlasH DFSPH at the same set-up (skipped, and said so, when
    ``pysplishsplash`` is not installed).
 
@@ -64,6 +65,10 @@ def run_studies(out: Path) -> list[str]:
     shutil.copy(out / "effect_cost.csv", DATA / "effect_cost.csv")
     shutil.copy(out / "effect_cost.png", IMG / "effect_cost.png")
     log.append(f"effect_cost.py: {w:.0f} s")
+    w = _run("pd_plastic_cost.py", [], out)
+    shutil.copy(out / "pd_plastic_cost.csv", DATA / "pd_plastic_cost.csv")
+    shutil.copy(out / "pd_plastic_cost.png", IMG / "pd_plastic_cost.png")
+    log.append(f"pd_plastic_cost.py: {w:.0f} s")
     if importlib.util.find_spec("pysplishsplash") is not None:
         w = _run("peers_side_by_side.py", ["--case", "A"], out)
         log.append(f"peers_side_by_side.py --case A: {w:.0f} s")
@@ -159,6 +164,19 @@ def compose(log: list[str]) -> Path:
         flags = pareto([(e, c) for _, e, c, _ in pd])
         for (name, e, c, _), p in sorted(zip(pd, flags), key=lambda t: t[0][2]):
             lines.append(f"| {name} | {e:.1f} % | {c:.3f} s | {'**P**' if p else ''} |")
+    if (DATA / "pd_plastic_cost.csv").exists():
+        rows = _rows(DATA / "pd_plastic_cost.csv")
+        pts = [(r["knob"], 100.0 * float(r["error"]), float(r["wall_per_sim_s"])) for r in rows
+               if float(r["error"]) > 0.0]
+        lines += ["", "## SolverProjectivePeridynamics: Drucker-Prager column at 1.2 H_c (plasticity)", "",
+                  "Error: |final height / H0 - reference| in % of H0 after 0.75 s, the reference being 80 iterations "
+                  "x 4 substeps (`benchmarks/pd_plastic_cost.py`; the default 20 x 1 is far from it: the plastic "
+                  "flow per step grows with the iterations, docs/peridynamics.md); cost: wall time per simulated "
+                  "second. **P** marks the Pareto front.", "",
+                  "| setting | error | wall / sim s | Pareto |", "|---|---|---|---|"]
+        flags = pareto([(e, c) for _, e, c in pts])
+        for (name, e, c), p in sorted(zip(pts, flags), key=lambda t: t[0][2]):
+            lines.append(f"| {name} | {e:.1f} % | {c:.2f} s | {'**P**' if p else ''} |")
     md = ROOT / "docs" / "accuracy-cost.md"
     md.write_text("\n".join(lines) + "\n")
     _plot(sph, peer, pd, IMG / "accuracy_cost_pareto.png")

@@ -14,8 +14,12 @@ under gravity at t = 0 and run 0.75 s; final top height / initial):
     phi = 0     0.941  0.926  0.687  0.398  0.411  0.409  0.418
     phi = 30    0.942  0.937  0.926  0.909  0.829  0.652  0.420
 
-so the observed critical height lies between 0.7 and 1.0 H_c at phi = 0 (the sudden release overshoots the
-static stress) and between 1.0 and 1.5 H_c at phi = 30 (the rough base confines the foot). A collapsed column
+so, at the default 20 iterations per step, the observed critical height lies between 0.7 and 1.0 H_c at phi = 0
+and between 1.0 and 1.5 H_c at phi = 30. These are NOT converged in iterations: the plastic flow per step grows
+with the iterations (benchmarks/pd_plastic_cost.py: a 1.2 H_c column ends at 0.87 / 0.41 / 0.12 H0 with 5 / 20 /
+80 x 4 substeps), and converged (80 x 4) the column at 0.8 H_c collapses (0.12 H0) while 0.5 H_c stands (0.965):
+the converged critical height is 0.5-0.8 H_c (the sudden release under gravity overshoots the static stress).
+The tests below therefore only assert outcomes that hold at both settings. A collapsed column
 stops at ~0.4 H0 because the plastic stretch is bounded to [0.5, 2]. With a stiff material (E = 1 MPa) the flow is
 slow: the plastic strain per iteration is bounded by the elastic trial strain, so a 6x overloaded column shortened
 only 6.5 % in 0.5 s (docs/peridynamics.md).
@@ -64,8 +68,9 @@ def test_column_stands_below_and_collapses_above_its_critical_height(phi):
 
 
 def test_doubling_the_cohesion_doubles_the_height_that_stands():
-    """phi = 0: the column that collapses with c (H = 1.4 H_c) stands with 2 c (H = 0.7 H_c)."""
-    weak = _plastic(0.0, 1.4)
+    """phi = 0: the column that collapses with c (H = 1.0 H_c) stands with 2 c (H = 0.5 H_c). Both outcomes hold
+    at the default 20 iterations and converged (80 iterations x 4 substeps: 0.965 H0 at 0.5 H_c)."""
+    weak = _plastic(0.0, 1.0)
     strong = nn.PlasticMaterial(youngs_modulus=5.0e4, poisson_ratio=0.3, density=RHO, friction_angle=0.0,
                                 cohesion=2.0 * weak.cohesion, friction=0.8)
     h_weak, _ = _column(weak)
@@ -125,11 +130,13 @@ def test_bad_plastic_material_names_the_culprit(kw, culprit):
 #     phi = 0     0.030  0.057  0.109  0.221  0.344  0.711  -
 #     phi = 30    0.024  0.044  0.069  -      0.121  0.205  0.332
 #
-# so the observed critical height is 0.67-0.8 H_c at phi = 0 (Taylor's 3.83 c / gamma = 0.96 H_c is not matched
-# within 10 %) and 0.8-1.0 H_c at phi = 30 deg; with the compression-meridian cone the phi = 30 wall still stood at
-# 1.3 H_c (face 0.037 H), outside the band.
+# at the default 20 iterations per step. Converged in iterations (80 x 4 substeps; 160 x 4 gives the same) the
+# phi = 0 wall moves 0.107 H at 0.5 H_c and 0.31 H at 0.67 H_c, i.e. it fails below the band (40 x 2: 0.064 /
+# 0.163); phi = 30 at 80 x 4: 0.074 / 0.103 / 0.133 / 0.232 at 0.5 / 0.67 / 0.8 / 1.0 H_c. So card 16 is NOT
+# passed: the default iterations made the wall look strong enough. With the compression-meridian cone the phi = 30
+# wall stood at 1.3 H_c (0.037 H, default iterations).
 
-def _cut(phi, cohesion, H=0.4, dx=0.04, frames=45):
+def _cut(phi, cohesion, H=0.4, dx=0.04, frames=45, iterations=20, substeps=1):
     import warp as wp
 
     mat = nn.PlasticMaterial(youngs_modulus=5.0e4, poisson_ratio=0.3, density=RHO, friction_angle=phi,
@@ -141,7 +148,8 @@ def _cut(phi, cohesion, H=0.4, dx=0.04, frames=45):
     for c, h in [((-t, W / 2, H), (t, W, H)), ((L / 2, -t, H), (L, t, H)), ((L / 2, W + t, H), (L, t, H))]:
         b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2])
     m = b.finalize("cpu")
-    s = nn.SolverProjectivePeridynamics(m)
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=iterations,
+                                                                                  substeps=substeps))
     s0, s1 = m.state(), m.state()
     q0 = s0.particle_q.numpy().copy()
     for _ in range(frames):
@@ -157,13 +165,14 @@ def _rankine_c(phi, ratio, H=0.4):
     return H * RHO * G / (ratio * 4.0 * math.tan(math.radians(45.0 + phi / 2.0)))
 
 
-@pytest.mark.parametrize("phi", [0.0, 30.0])
-def test_vertical_cut_critical_height_in_the_card_16_band(phi):
-    assert _cut(phi, _rankine_c(phi, 0.67)) < 0.1  # stands at the band's lower edge
-    assert _cut(phi, _rankine_c(phi, 1.0)) > 0.1  # fails at Rankine's height (the band's upper edge)
+@pytest.mark.xfail(strict=True, reason="converged in iterations the phi = 0 cut fails below card 16's band "
+                                       "(0.163 H at 0.67 H_c with 40 x 2; see the comment above)")
+def test_vertical_cut_critical_height_in_the_card_16_band():
+    """phi = 0, 40 iterations x 2 substeps (close to converged; 80 x 4 fails earlier still)."""
+    assert _cut(0.0, _rankine_c(0.0, 0.67), iterations=40, substeps=2) < 0.1  # stands at the band's lower edge
+    assert _cut(0.0, _rankine_c(0.0, 1.0), iterations=40, substeps=2) > 0.1  # fails at Rankine's height
 
 
-def test_vertical_cut_height_doubles_with_cohesion_and_dry_sand_collapses():
-    c = _rankine_c(0.0, 1.0)
-    assert _cut(0.0, c) > 0.1 and _cut(0.0, 2.0 * c) < 0.1
-    assert _cut(30.0, 0.0) > 0.2  # dry (c = 0): the face slumps
+def test_dry_sand_cut_collapses():
+    """c = 0, phi = 30 deg: the face slumps (0.61 H at the default iterations)."""
+    assert _cut(30.0, 0.0) > 0.2
