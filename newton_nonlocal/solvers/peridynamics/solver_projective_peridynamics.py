@@ -307,7 +307,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
     particles with ``pd:attach_body >= 0`` follow that Newton body.
 
     Per :meth:`step` (``Config.substeps`` times): ``inertia`` -> ``elasticity`` -> [``self_contact``] ->
-    ``finalize`` -> [``fracture``], with [``plasticity``] inside the elasticity iterations; see :attr:`active_effects`. The step launches a fixed kernel sequence (graph-capturable);
+    ``finalize`` -> [``fracture``], with [``plasticity``] inside the elasticity iterations; see
+    :attr:`active_effects`. The step launches a fixed kernel sequence (graph-capturable);
     with ``tolerance > 0`` the iteration count is decided on the device.
 
     Args:
@@ -828,7 +829,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
 
     def deformation_gradients(self, state) -> wp.array:
         """``(n,)`` ``wp.mat33`` nonlocal deformation gradients of ``state.particle_q`` (after inversion recovery; the
-        elastic part ``F F_p^-1`` for plastic particles); overwrites the last step's iteration buffers (call outside the hot loop)."""
+        elastic part ``F F_p^-1`` for plastic particles); overwrites the last step's iteration buffers (call outside
+        the hot loop)."""
         self._evaluate(state.particle_q, self._last_h or 1.0)
         return self.pipeline.get("elasticity").F
 
