@@ -6,6 +6,7 @@ graph node, as the solvers' substep loops are), then one SolverNonlocalSPH and o
 frame, launches each graph and prints OK / FAIL with the error.
 
     python3 benchmarks/cuda_graph_probe.py            # needs a CUDA device
+    python3 benchmarks/cuda_graph_probe.py --no-sph   # skip the SPH step (its module compiles ~200 s on first use)
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ def _try(label, fn):
 
 
 def main():
+    import sys
+
     wp.config.log_level = wp.LOG_WARNING
     dev = "cuda:0"
     n = 10000
@@ -60,16 +63,19 @@ def main():
 
     import newton_nonlocal as nn
 
-    b = newton.ModelBuilder()
-    nn.add_fluid_box(b, lower=(0, 0, 0), upper=(0.2, 0.2, 0.2), spacing=0.02, material=nn.WATER)
-    b.add_ground_plane()
-    m = b.finalize(dev)
-    s = nn.SolverNonlocalSPH(m)
-    s0, s1 = m.state(), m.state()
-    s.step(s0, s1, None, None, 1 / 60)
-    _try("SolverNonlocalSPH.step", lambda: s.step(s0, s1, None, None, 1 / 60))
-    b = newton.ModelBuilder()
-    nn.add_elastic_box(b, lower=(0, 0, 0.1), upper=(0.2, 0.2, 0.3), spacing=0.02, material=nn.RUBBER)
+    if "--no-sph" not in sys.argv:
+        b = newton.ModelBuilder()
+        nn.add_fluid_box(b, lower=(0, 0, 0), upper=(0.2, 0.2, 0.2), spacing=0.02, material=nn.WATER)
+        b.add_ground_plane()
+        m = b.finalize(dev)
+        s = nn.SolverNonlocalSPH(m)
+        s0, s1 = m.state(), m.state()
+        s.step(s0, s1, None, None, 1 / 60)
+        _try("SolverNonlocalSPH.step", lambda: s.step(s0, s1, None, None, 1 / 60))
+    b = newton.ModelBuilder()  # two bodies: self-contact (linked cells) runs inside the substep loop
+    nn.add_elastic_box(b, lower=(0, 0, 0.0), upper=(0.2, 0.2, 0.1), spacing=0.02, material=nn.RUBBER)
+    nn.add_elastic_box(b, lower=(0.05, 0.05, 0.12), upper=(0.15, 0.15, 0.22), spacing=0.02,
+                       material=nn.PlasticMaterial(youngs_modulus=1e5, cohesion=500.0, critical_stretch=0.5))
     b.add_ground_plane()
     m = b.finalize(dev)
     p = nn.SolverProjectivePeridynamics(m)
