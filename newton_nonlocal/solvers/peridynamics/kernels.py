@@ -51,6 +51,23 @@ def bond_target(F: wp.mat33, G: wp.mat33, coef: wp.vec4, xi: wp.vec3, r: float, 
 
 
 @wp.func
+def rotation_svd(F: wp.mat33):
+    """Rotation-variant SVD ``F = U diag(s) V^T`` with ``det U = det V = 1`` (a reflection shows as a negative
+    ``s[2]``); shared by the local step's inversion recovery and the plastic return mapping."""
+    U = wp.mat33()
+    s = wp.vec3()
+    V = wp.mat33()
+    wp.svd3(F, U, s, V)
+    if wp.determinant(U) < 0.0:
+        U = U * wp.diag(wp.vec3(1.0, 1.0, -1.0))
+        s = wp.vec3(s[0], s[1], -s[2])
+    if wp.determinant(V) < 0.0:
+        V = V * wp.diag(wp.vec3(1.0, 1.0, -1.0))
+        s = wp.vec3(s[0], s[1], -s[2])
+    return U, s, V
+
+
+@wp.func
 def coef_sum(coef: wp.vec4) -> float:
     return coef[0] + 0.5 * coef[1] + coef[2] + coef[3]
 
@@ -249,16 +266,7 @@ def local_step(
     cf = coef[i]
     G = wp.mat33(0.0)
     if kind[i] != 2:
-        U = wp.mat33()
-        s = wp.vec3()
-        V = wp.mat33()
-        wp.svd3(F, U, s, V)
-        if wp.determinant(U) < 0.0:
-            U = U * wp.diag(wp.vec3(1.0, 1.0, -1.0))
-            s = wp.vec3(s[0], s[1], -s[2])
-        if wp.determinant(V) < 0.0:
-            V = V * wp.diag(wp.vec3(1.0, 1.0, -1.0))
-            s = wp.vec3(s[0], s[1], -s[2])
+        U, s, V = rotation_svd(F)
         if s[2] < 0.0 or s[1] < 0.0 or s[0] < 0.0:
             wp.atomic_add(stats, ST_INVERTED, 1.0)
         s = wp.vec3(wp.max(s[0], floor), wp.max(s[1], floor), wp.max(s[2], floor))
@@ -1160,16 +1168,7 @@ def plastic_update(
         Am += vol[j] * wp.outer(y_buf[k, j] - xi0, bond_xi[b])
     Ft = Am * kinv[i]
     Fe = Ft * wp.inverse(fp[i])
-    U = wp.mat33()
-    sv = wp.vec3()
-    V = wp.mat33()
-    wp.svd3(Fe, U, sv, V)
-    if wp.determinant(U) < 0.0:
-        U = U * wp.diag(wp.vec3(1.0, 1.0, -1.0))
-        sv = wp.vec3(sv[0], sv[1], -sv[2])
-    if wp.determinant(V) < 0.0:
-        V = V * wp.diag(wp.vec3(1.0, 1.0, -1.0))
-        sv = wp.vec3(sv[0], sv[1], -sv[2])
+    U, sv, V = rotation_svd(Fe)
     sv = wp.vec3(wp.max(sv[0], floor), wp.max(sv[1], floor), wp.max(sv[2], floor))
     eps = wp.vec3(wp.log(sv[0]), wp.log(sv[1]), wp.log(sv[2]))
     eps_new = drucker_prager_return(eps, c[2], c[3], c[0], c[1])
