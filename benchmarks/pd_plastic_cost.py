@@ -3,8 +3,9 @@
 
 Case: the unconfined column of ``tests/validation/test_plasticity.py`` (0.1 x 0.1 x 0.4 m, E = 50 kPa, nu = 0.3,
 phi = 0, rough floor) at H = 1.2 H_c, where the column collapses slowly enough that the answer depends on the solve:
-error = |final height / H0 - reference| after 0.75 s, the reference being 80 iterations x 4 substeps at the same
-spacing (and the 2 cm reference for the spacing row). Cost: wall seconds per simulated second on this machine.
+error = |final height / H0 - reference| after 0.75 s, the reference being 160 iterations x 4 substeps at the
+same spacing (measured: the same height as ``tolerance = 1e-4`` with up to 200 iterations, while 80 x 4 was not
+converged yet), and the 20 x 1 run at 2 cm for the spacing row. Cost: wall seconds per simulated second on this machine.
 
     python3 benchmarks/pd_plastic_cost.py [--out out/benchmarks]
 
@@ -29,7 +30,7 @@ import newton_nonlocal as nn  # noqa: E402
 RHO, G, H, RATIO, T = 1000.0, 9.81, 0.4, 1.2, 0.75
 
 
-def run(iterations: int, substeps: int, dx: float = 0.02) -> dict:
+def run(iterations: int, substeps: int, dx: float = 0.02, tolerance: float = 0.0) -> dict:
     c = H / (RATIO * 2.0 / (RHO * G))
     mat = nn.PlasticMaterial(youngs_modulus=5.0e4, poisson_ratio=0.3, density=RHO, friction_angle=0.0, cohesion=c,
                              friction=0.8)
@@ -38,7 +39,8 @@ def run(iterations: int, substeps: int, dx: float = 0.02) -> dict:
     b.add_ground_plane()
     m = b.finalize("cpu")
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=iterations,
-                                                                                  substeps=substeps))
+                                                                                  substeps=substeps,
+                                                                                  tolerance=tolerance))
     s0, s1 = m.state(), m.state()
     h0 = float(s0.particle_q.numpy()[:, 2].max())
     s.step(s0, s1, None, None, 1.0 / 60.0)  # compile outside the timing
@@ -49,7 +51,8 @@ def run(iterations: int, substeps: int, dx: float = 0.02) -> dict:
         s.step(s0, s1, None, None, 1.0 / 60.0)
         s0, s1 = s1, s0
     wall = time.perf_counter() - t0
-    return {"iterations": iterations, "substeps": substeps, "spacing_m": dx, "particles": m.particle_count,
+    return {"iterations": iterations, "substeps": substeps, "tolerance": tolerance, "spacing_m": dx,
+            "particles": m.particle_count,
             "height": float(s0.particle_q.numpy()[:, 2].max()) / h0, "wall_per_sim_s": wall / (frames / 60.0),
             "nan": s.stats()["nan"]}
 
@@ -59,11 +62,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(REPO_ROOT / "out" / "benchmarks"))
     a = ap.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
-    ref = run(80, 4)
+    ref = run(160, 4)
     rows = []
-    for it, sub in [(5, 1), (10, 1), (20, 1), (40, 1), (20, 2), (20, 4), (80, 4)]:
-        r = ref if (it, sub) == (80, 4) else run(it, sub)
-        r = dict(r, knob=f"iterations={it}, substeps={sub}", error=abs(r["height"] - ref["height"]))
+    for it, sub, tol in [(5, 1, 0.0), (10, 1, 0.0), (20, 1, 0.0), (40, 1, 0.0), (20, 2, 0.0), (20, 4, 0.0),
+                         (80, 4, 0.0), (200, 1, 1e-3), (200, 1, 1e-4), (160, 4, 0.0)]:
+        r = ref if (it, sub, tol) == (160, 4, 0.0) else run(it, sub, tolerance=tol)
+        knob = f"iterations={it}, substeps={sub}" + (f", tolerance={tol:g}" if tol else "")
+        r = dict(r, knob=knob, error=abs(r["height"] - ref["height"]))
         rows.append(r)
         print(f"  {r['knob']}: height {r['height']:.3f} H0, error {r['error']:.3f}, {r['wall_per_sim_s']:.1f} s/s",
               flush=True)
@@ -75,7 +80,7 @@ def main(argv=None) -> int:
     out = Path(a.out)
     write_json(out / "pd_plastic_cost.json", {"machine": machine_info(), "case": {"H": H, "H_over_Hc": RATIO, "T": T},
                                               "reference": ref, "rows": rows})
-    cols = ["knob", "iterations", "substeps", "spacing_m", "particles", "height", "error", "wall_per_sim_s", "nan"]
+    cols = ["knob", "iterations", "substeps", "tolerance", "spacing_m", "particles", "height", "error", "wall_per_sim_s", "nan"]
     write_csv(out / "pd_plastic_cost.csv", rows, cols)
     import matplotlib
 

@@ -169,7 +169,7 @@ def compose(log: list[str]) -> Path:
         pts = [(r["knob"], 100.0 * float(r["error"]), float(r["wall_per_sim_s"])) for r in rows
                if float(r["error"]) > 0.0]
         lines += ["", "## SolverProjectivePeridynamics: Drucker-Prager column at 1.2 H_c (plasticity)", "",
-                  "Error: |final height / H0 - reference| in % of H0 after 0.75 s, the reference being 80 iterations "
+                  "Error: |final height / H0 - reference| in % of H0 after 0.75 s, the reference being 160 iterations "
                   "x 4 substeps (`benchmarks/pd_plastic_cost.py`; the default 20 x 1 is far from it: the plastic "
                   "flow per step grows with the iterations, docs/peridynamics.md); cost: wall time per simulated "
                   "second. **P** marks the Pareto front.", "",

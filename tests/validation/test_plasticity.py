@@ -16,8 +16,9 @@ under gravity at t = 0 and run 0.75 s; final top height / initial):
 
 so, at the default 20 iterations per step, the observed critical height lies between 0.7 and 1.0 H_c at phi = 0
 and between 1.0 and 1.5 H_c at phi = 30. These are NOT converged in iterations: the plastic flow per step grows
-with the iterations (benchmarks/pd_plastic_cost.py: a 1.2 H_c column ends at 0.87 / 0.41 / 0.12 H0 with 5 / 20 /
-80 x 4 substeps), and converged (80 x 4) the column at 0.8 H_c collapses (0.12 H0) while 0.5 H_c stands (0.965):
+with the iterations (benchmarks/pd_plastic_cost.py: a 1.2 H_c column ends at 0.87 / 0.41 / 0.12 / 0.038 H0 with
+5 / 20 / 80 x 4 substeps / 160 x 4 substeps), and with 80 x 4 the column at 0.8 H_c collapses (0.12 H0) while
+0.5 H_c stands (0.965):
 the converged critical height is 0.5-0.8 H_c (the sudden release under gravity overshoots the static stress).
 The tests below therefore only assert outcomes that hold at both settings. A collapsed column
 stops at ~0.4 H0 because the plastic stretch is bounded to [0.5, 2]. With a stiff material (E = 1 MPa) the flow is
