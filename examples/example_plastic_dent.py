@@ -34,7 +34,8 @@ class Example:
                            material=nn.PlasticMaterial(**kw, friction_angle=20.0, cohesion=1.0e3))
         b.add_ground_plane()
         self.model = b.finalize()
-        self.solver = nn.SolverProjectivePeridynamics(self.model)
+        # two substeps: one under-resolves the plastic flow (docs/peridynamics.md)
+        self.solver = nn.SolverProjectivePeridynamics(self.model, nn.SolverProjectivePeridynamics.Config(substeps=2))
         self.state_0, self.state_1 = self.model.state(), self.model.state()
         self.viewer.set_model(self.model)
 

@@ -177,3 +177,18 @@ def test_vertical_cut_critical_height_in_the_card_16_band():
 def test_dry_sand_cut_collapses():
     """c = 0, phi = 30 deg: the face slumps (0.61 H at the default iterations)."""
     assert _cut(30.0, 0.0) > 0.2
+
+
+def test_single_substep_plasticity_warns():
+    """The measured under-resolution of plastic flow at one substep is reported at construction."""
+    b = newton.ModelBuilder()
+    nn.add_elastic_box(b, lower=(0, 0, 0), upper=(0.06, 0.06, 0.06), spacing=0.02,
+                       material=nn.PlasticMaterial(cohesion=100.0))
+    m = b.finalize("cpu")
+    with pytest.warns(UserWarning, match="substeps >= 2"):
+        nn.SolverProjectivePeridynamics(m)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(substeps=2))

@@ -691,6 +691,13 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self.pipeline.add(_Elasticity(self))
         if self._plastic:
             self.pipeline.add(_Plasticity(self))
+            if cfg.substeps < 2 and cfg.tolerance <= 0.0:
+                warnings.warn(
+                    "SolverProjectivePeridynamics: plastic materials with Config.substeps = 1 flow too little per step "
+                    "(the plastic strain per iteration is bounded by the elastic trial strain): measured, a column "
+                    "at 1.2 x its critical height ended at 0.41 H0 with 20 x 1 against 0.038 H0 converged, 0.055 H0 "
+                    "with substeps=2 (docs/peridynamics.md); use substeps >= 2 where collapse loads matter",
+                    stacklevel=2)
         bodies_per_world = self._bodies_per_world(body, pd)
         if cfg.self_collision and bodies_per_world > 1:
             self.pipeline.add(_SelfContact(self))
