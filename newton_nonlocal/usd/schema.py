@@ -92,7 +92,7 @@ MATERIAL_ATTRS = (
     SchemaAttr("criticalStretch", "float", 0.0, "-", "Fracture: a bond stretched beyond this relative elongation "
                "breaks for good; 0 = unbreakable (elastic, cloth, rod, plastic)."),
     SchemaAttr("frictionAngle", "float", 30.0, "deg", "Mohr-Coulomb friction angle in [0, 60) (plastic: the "
-               "Drucker-Prager cone matched on the compression meridian; granular: not released yet)."),
+               "Drucker-Prager cone, matched as `dpMatch` says; granular: not released yet)."),
     SchemaAttr("cohesion", "float", 0.0, "Pa", "Mohr-Coulomb cohesion >= 0 (plastic; granular, wet sand: not "
                "released yet). Uniaxial compressive strength 2 c cos(phi) / (1 - sin(phi))."),
     SchemaAttr("dpMatch", "token", "compression", "-", "How the Drucker-Prager cone is matched to Mohr-Coulomb "
