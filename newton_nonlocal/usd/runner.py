@@ -5,8 +5,8 @@ One frame (``1 / fps`` s):
 
 1. the particle solvers step, in order ``sph`` then ``pd``, each only on its own particles, seeing the bodies at
    their start-of-frame pose as moving solids; the fluid hands back its push on every dynamic body
-   (``SolverNonlocalSPH.collect_body_wrenches``; with the default implicit coupling the pressure solve already
-   let the bodies yield);
+   (``SolverNonlocalSPH.collect_body_wrenches``; explicit and lagged by default, with the experimental implicit
+   coupling the pressure solve already lets the bodies yield);
 2. the rigid solver (``nonlocal:rigidSolver``) advances the bodies on a model that holds no particles (so it never
    integrates ours), with Newton's collision pipeline, ``rigidSubsteps`` substeps, the fluid's wrench applied;
 3. the new body poses are copied into the particle state.

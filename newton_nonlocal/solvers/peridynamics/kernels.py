@@ -68,6 +68,20 @@ def rotation_svd(F: wp.mat33):
 
 
 @wp.func
+def nonlocal_gradient(y_buf: wp.array2d[wp.vec3], c: int, i: int, bond_start: wp.array[wp.int32],
+                      bond_j: wp.array[wp.int32], bond_xi: wp.array[wp.vec3], vol: wp.array[float],
+                      kinv: wp.array[wp.mat33]) -> wp.mat33:
+    """``F_i = (sum_j V_j (y_j - y_i) (x) xi_ij) K_i^-1`` of the iterate ``y_buf[c]`` (broken bonds point to ``i``
+    and add nothing); shared by the local step and the plastic return mapping."""
+    yi = y_buf[c, i]
+    A = wp.mat33(0.0)
+    for b in range(bond_start[i], bond_start[i + 1]):
+        j = bond_j[b]
+        A += vol[j] * wp.outer(y_buf[c, j] - yi, bond_xi[b])
+    return A * kinv[i]
+
+
+@wp.func
 def coef_sum(coef: wp.vec4) -> float:
     return coef[0] + 0.5 * coef[1] + coef[2] + coef[3]
 
@@ -256,11 +270,7 @@ def local_step(
         return
     c = int(scal[SC_K]) % 3
     yi = y_buf[c, i]
-    A = wp.mat33(0.0)
-    for b in range(bond_start[i], bond_start[i + 1]):
-        j = bond_j[b]
-        A += vol[j] * wp.outer(y_buf[c, j] - yi, bond_xi[b])
-    F = A * kinv[i]
+    F = nonlocal_gradient(y_buf, c, i, bond_start, bond_j, bond_xi, vol, kinv)
     if plastic != 0:
         F = F * wp.inverse(fp[i])
     cf = coef[i]
@@ -1161,12 +1171,7 @@ def plastic_update(
     if c[0] < 0.0:
         return
     k = int(scal[SC_K]) % 3
-    xi0 = y_buf[k, i]
-    Am = wp.mat33(0.0)
-    for b in range(bond_start[i], bond_start[i + 1]):
-        j = bond_j[b]
-        Am += vol[j] * wp.outer(y_buf[k, j] - xi0, bond_xi[b])
-    Ft = Am * kinv[i]
+    Ft = nonlocal_gradient(y_buf, k, i, bond_start, bond_j, bond_xi, vol, kinv)
     Fe = Ft * wp.inverse(fp[i])
     U, sv, V = rotation_svd(Fe)
     sv = wp.vec3(wp.max(sv[0], floor), wp.max(sv[1], floor), wp.max(sv[2], floor))
