@@ -8,6 +8,8 @@ optional effects switched by the scene's own inputs and the solver config, never
 - +viscosity: water's 1 mPa s;
 - +body_reaction: the fluid pushes the crates back (explicit coupling);
 - +redistribution: the position-based particle redistribution (``redistribution=0.3``; off by default);
+- +surface_tension: water's sigma = 0.0728 N/m on the bare scene (experimental effect; density feedback kept at
+  1.0 so that only the effect's kernels differ; at 4 cm spacing the capillary substep limit does not bind);
 - both: what the scene runs (viscosity and body_reaction; the additivity check).
 
 Each variant runs ``--frames`` frames of 1/30 s after one warm-up frame (kernel compilation excluded), on the same
@@ -41,11 +43,18 @@ def run(variant: str, frames: int, device: str) -> dict:
     coupling = "explicit" if variant in ("+body_reaction", "both") else "none"
     redistribution = 0.3 if variant == "+redistribution" else 0.0
     stage = Usd.Stage.Open(str(SCENE))
-    if variant in ("bare", "+body_reaction", "+redistribution"):  # inviscid water (in memory only): the viscosity effect is not built
+    cfg = {"body_coupling": coupling, "redistribution": redistribution}
+    if variant in ("bare", "+body_reaction", "+redistribution", "+surface_tension"):  # inviscid water (in memory only): the viscosity effect is not built
         stage.GetSessionLayer()  # edits below go to the session layer, the file is not touched
         stage.SetEditTarget(stage.GetSessionLayer())
-        stage.GetPrimAtPath("/World/Looks/Water").GetAttribute("nonlocal:viscosity").Set(0.0)
-    scene = import_usd(stage, sph_config={"body_coupling": coupling, "redistribution": redistribution})
+        water = stage.GetPrimAtPath("/World/Looks/Water")
+        water.GetAttribute("nonlocal:viscosity").Set(0.0)
+        if variant == "+surface_tension":
+            from pxr import Sdf
+
+            water.CreateAttribute("nonlocal:surfaceTension", Sdf.ValueTypeNames.Float).Set(0.0728)
+            cfg["density_feedback"] = 1.0
+    scene = import_usd(stage, sph_config=cfg)
     runner = SceneRunner(scene, device)
     sph = runner.solvers["sph"]
     runner.step()  # warm-up: compilation
@@ -114,7 +123,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
     rows = [run(v, a.frames, a.device)
-            for v in ("bare", "+viscosity", "+body_reaction", "+redistribution", "both")]
+            for v in ("bare", "+viscosity", "+body_reaction", "+redistribution", "+surface_tension", "both")]
     by = {r["variant"]: r for r in rows}
     bare = by["bare"]["ms_per_substep"]
     pred = bare + (by["+viscosity"]["ms_per_substep"] - bare) + (by["+body_reaction"]["ms_per_substep"] - bare)
@@ -149,7 +158,7 @@ def main(argv=None) -> int:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.4))
-    ax.bar([r["variant"] for r in rows], [r["ms_per_substep"] for r in rows], color=["0.6", "C0", "C1", "C3", "C2"])
+    ax.bar([r["variant"] for r in rows], [r["ms_per_substep"] for r in rows], color=["0.6", "C0", "C1", "C3", "C4", "C2"])
     ax.axhline(pred, ls="--", c="k", lw=0.8, label="bare + both effects' own costs")
     ax.set_ylabel(f"wall ms per substep ({a.device})")
     ax.set_title("SolverNonlocalSPH effects on demand, 3D dam break (2,250 particles)")

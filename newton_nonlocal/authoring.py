@@ -81,10 +81,11 @@ def fluid_material_row(builder, material: FluidMaterial) -> int:
     """Row of ``material`` in the builder's ``sph:material`` table (added once per builder)."""
     SolverNonlocalSPH.register_custom_attributes(builder)
     rows = builder.__dict__.setdefault("_newton_nonlocal_fluid_rows", {})
-    key = (material.density, material.viscosity, material.name)
+    key = (material.density, material.viscosity, material.surface_tension, material.name)
     if key not in rows:
         r = builder.add_custom_values(
-            **{f"{NAMESPACE}:material_density": material.density, f"{NAMESPACE}:material_viscosity": material.viscosity}
+            **{f"{NAMESPACE}:material_density": material.density, f"{NAMESPACE}:material_viscosity": material.viscosity,
+               f"{NAMESPACE}:material_surface_tension": material.surface_tension}
         )
         rows[key] = int(r[f"{NAMESPACE}:material_density"])
     return rows[key]
@@ -172,6 +173,70 @@ def add_fluid_box(
         if dimension == 2:
             j[:, plane_axis] = 0.0
         pos = pos + j
+    return add_fluid_particles(builder, pos, spacing=dx, material=material, velocities=velocity, dimension=dimension)
+
+
+def sphere_points(center, radius: float, spacing: float, *, dimension: int = 3, plane_axis: int = 1,
+                  axes=(1.0, 1.0, 1.0)) -> np.ndarray:
+    """Points ``(N, 3)`` [m] filling a sphere (2D: a disc normal to ``plane_axis``) in concentric shells one
+    ``spacing`` apart, the outermost half a spacing inside ``radius``; each shell holds ``round(area / dx^(d-1))``
+    points (a ring evenly, a sphere on a Fibonacci spiral). Unlike a lattice cut, the surface is smooth at the
+    particle scale (a lattice disc has a staircase surface about 27 % longer than the circle). ``axes`` scales
+    the result into an ellipsoid (volume-preserving if the product is one)."""
+    c = np.asarray(center, dtype=np.float64).reshape(3)
+    dx = float(spacing)
+    pts = []
+    rk = float(radius) - 0.5 * dx
+    shell = 0
+    golden = math.pi * (3.0 - math.sqrt(5.0))
+    while rk > 0.3 * dx:
+        if dimension == 2:
+            n = max(int(round(2.0 * math.pi * rk / dx)), 1)
+            th = 2.0 * math.pi * (np.arange(n) + 0.5 * (shell % 2)) / n
+            u, w = np.cos(th), np.sin(th)
+            q = np.zeros((n, 3))
+            a0, a1 = [a for a in range(3) if a != plane_axis]
+            q[:, a0], q[:, a1] = rk * u, rk * w
+        else:
+            n = max(int(round(4.0 * math.pi * rk * rk / (dx * dx))), 1)
+            k = np.arange(n) + 0.5
+            z = 1.0 - 2.0 * k / n
+            rr = np.sqrt(np.maximum(1.0 - z * z, 0.0))
+            ph = golden * k + shell * 0.7
+            q = rk * np.stack([rr * np.cos(ph), rr * np.sin(ph), z], 1)
+        pts.append(q)
+        rk -= dx
+        shell += 1
+    if rk > -0.2 * dx:
+        pts.append(np.zeros((1, 3)))
+    out = np.concatenate(pts, 0) * np.asarray(axes, dtype=np.float64).reshape(1, 3)
+    return out + c
+
+
+def add_fluid_sphere(
+    builder,
+    *,
+    center: Sequence[float],
+    radius: float,
+    spacing: float,
+    material: FluidMaterial,
+    velocity: Sequence[float] = (0.0, 0.0, 0.0),
+    dimension: int = 3,
+    plane_axis: int = 1,
+    axes: Sequence[float] = (1.0, 1.0, 1.0),
+) -> range:
+    """A drop: fluid filling a sphere (2D: a disc) of ``radius`` [m] in concentric shells (:func:`sphere_points`),
+    optionally stretched by ``axes`` into an ellipsoid. Use it for drops with surface tension: a drop cut from a
+    lattice starts with a staircase surface whose excess energy goes into violent motion."""
+    where = "add_fluid_sphere"
+    dx = _check_spacing(spacing, where)
+    r = float(radius)
+    if not (math.isfinite(r) and r >= dx):
+        raise ValueError(f"{where}: radius = {radius!r} m must be finite and at least one spacing ({dx} m)")
+    ax = _vec3(axes, "axes", where)
+    if np.any(ax <= 0.0):
+        raise ValueError(f"{where}: axes = {ax.tolist()} must be positive scale factors")
+    pos = sphere_points(_vec3(center, "center", where), r, dx, dimension=dimension, plane_axis=plane_axis, axes=ax)
     return add_fluid_particles(builder, pos, spacing=dx, material=material, velocities=velocity, dimension=dimension)
 
 

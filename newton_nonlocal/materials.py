@@ -31,6 +31,9 @@ class FluidMaterial:
         density: rest density rho0 [kg/m^3] (water: 1000).
         viscosity: dynamic viscosity mu [Pa s] (water at 20 C: 1.0e-3). Zero disables the viscosity
             effect for this material; if no material has viscosity, the solver runs no viscosity kernel.
+        surface_tension: sigma [N/m] against air (water at 20 C: 0.0728). Zero (the default, also for
+            :data:`WATER`) runs no surface-tension kernel; it matters where sigma / (rho g) is not small against
+            the scene, i.e. below a few millimetres to centimetres (the capillary length of water is 2.7 mm).
         name: label used in messages and reports.
 
     Raises:
@@ -41,6 +44,7 @@ class FluidMaterial:
 
     density: float = 1000.0
     viscosity: float = 1.0e-3
+    surface_tension: float = 0.0
     name: str = "fluid"
 
     def __post_init__(self):
@@ -52,6 +56,10 @@ class FluidMaterial:
                 "(water is 1000, not 1)"
             )
         _check(owner, "viscosity", self.viscosity, non_negative=True, unit="Pa s")
+        st = _check(owner, "surface_tension", self.surface_tension, non_negative=True, unit="N/m")
+        if st > 10.0:
+            raise ValueError(f"{owner}.surface_tension = {st} N/m is above 10 N/m (mercury: 0.49); surface tension "
+                             "is in N/m (water 0.0728, not 72.8 mN/m)")
 
     @property
     def kinematic_viscosity(self) -> float:

@@ -12,12 +12,16 @@ import warp as wp
 
 import newton
 
-from .authoring import add_elastic_box, add_fluid_box, pin_particles
+from .authoring import add_elastic_box, add_fluid_box, add_fluid_sphere, pin_particles
 from .materials import ElasticMaterial, FluidMaterial
 
 __all__ = [
     "Cantilever",
+    "Drop",
     "cantilever",
+    "drop",
+    "oscillation_period",
+    "run_drop",
     "dam_break_2d",
     "dam_break_3d",
     "elastica_reference",
@@ -158,3 +162,100 @@ def elastica_reference(load: str = "self_weight") -> dict[float, tuple[float, fl
         if r[0] == load:
             out[float(r[1])] = (float(r[2]), float(r[3]), float(r[4]))
     return out
+
+
+# ============================================================================ drops (validation card 6)
+
+
+class Drop:
+    """A free drop without gravity (validation card 6) and what its checks need.
+
+    Attributes:
+        builder, dimension, spacing [m], radius [m] (of the sampled volume: ``(N V / pi)^(1/2)`` in 2D,
+        ``(3 N V / 4 pi)^(1/3)`` in 3D), sigma [N/m], density [kg/m^3], laplace [Pa] (``(dim - 1) sigma / R``),
+        capillary_speed [m/s] (``sqrt(sigma / (rho R))``), period [s] (inviscid mode 2: 2D
+        ``2 pi / sqrt(6 sigma / (rho R^3))``, 3D Rayleigh ``2 pi / sqrt(8 sigma / (rho R^3))``).
+    """
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+    def measure(self, state) -> dict:
+        """Interior pressure (mean over ``r < R / 2``) over the Laplace jump, fastest particle over the capillary
+        speed, centre-of-mass speed over the capillary speed, and the semi-axis along x over R."""
+        q = state.particle_q.numpy()
+        v = state.particle_qd.numpy()
+        p = state.sph.pressure.numpy()
+        c = q.mean(0)
+        r = np.linalg.norm(q - c, axis=1)
+        inner = r < 0.5 * self.radius
+        return {
+            "pressure": float(p[inner].mean() / self.laplace) if np.any(inner) else float("nan"),
+            "vmax": float(np.linalg.norm(v, axis=1).max() / self.capillary_speed),
+            "drift": float(np.linalg.norm(v.mean(0)) / self.capillary_speed),
+            "semi_axis": float((q[:, 0].max() - q[:, 0].min() + self.spacing) / (2.0 * self.radius)),
+        }
+
+
+def drop(*, radius: float = 1.0e-3, cells: float = 20.0, dimension: int = 2, elongation: float = 0.0,
+         sigma: float = 0.0728, density: float = 1000.0, viscosity: float = 1.0e-3) -> Drop:
+    """Card 6: a water drop of ``radius`` [m] sampled at ``radius / cells`` in concentric shells
+    (:func:`~newton_nonlocal.add_fluid_sphere`), in the x-z plane in 2D, stretched along x by ``1 + elongation``
+    (volume kept) to excite mode 2."""
+    dx = float(radius) / float(cells)
+    e = 1.0 + float(elongation)
+    axes = (e, 1.0, 1.0 / e) if dimension == 2 else (e, 1.0 / math.sqrt(e), 1.0 / math.sqrt(e))
+    mat = FluidMaterial(density=density, viscosity=viscosity, surface_tension=sigma, name="water")
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    r = add_fluid_sphere(b, center=(0.0, 0.0, 0.0), radius=radius, spacing=dx, material=mat, dimension=dimension,
+                         axes=axes)
+    n = len(r)
+    R = math.sqrt(n * dx * dx / math.pi) if dimension == 2 else (3.0 * n * dx**3 / (4.0 * math.pi)) ** (1.0 / 3.0)
+    w2 = (6.0 if dimension == 2 else 8.0) * sigma / (density * R**3)
+    return Drop(builder=b, dimension=dimension, spacing=dx, radius=R, sigma=sigma, density=density,
+                laplace=(dimension - 1) * sigma / R, capillary_speed=math.sqrt(sigma / (density * R)) or 1.0,
+                period=2.0 * math.pi / math.sqrt(w2) if w2 > 0.0 else math.inf)
+
+
+def oscillation_period(t: np.ndarray, a: np.ndarray) -> float:
+    """Period [s] of the signal ``a(t)`` from its crossings of the mean (linear interpolation; mean spacing of
+    every other crossing). NaN if fewer than three crossings."""
+    t = np.asarray(t, dtype=np.float64)
+    d = np.asarray(a, dtype=np.float64) - np.mean(a)
+    k = np.where(np.sign(d[:-1]) * np.sign(d[1:]) < 0)[0]
+    if len(k) < 3:
+        return float("nan")
+    tc = t[k] - d[k] * (t[k + 1] - t[k]) / (d[k + 1] - d[k])
+    return float(2.0 * np.mean(np.diff(tc)))
+
+
+def run_drop(d: Drop, *, periods: float = 0.0, ms: float = 0.0, frames_per_period: int = 100, device="cpu",
+             **config) -> tuple[list[dict], float, object]:
+    """Step the drop ``d`` for ``periods`` mode-2 periods (or ``ms`` milliseconds) in frames of
+    ``period / frames_per_period`` with ``SolverNonlocalSPH.Config(dimension=d.dimension, **config)``.
+
+    Returns ``(rows, period_ratio, solver)``: :meth:`Drop.measure` of every frame (plus ``t`` [s]), the measured
+    mode-2 period over the reference (NaN without ``periods``), and the solver. The experimental-effect warning
+    of surface tension is silenced here (the tests check it separately)."""
+    import warnings
+
+    from .solvers.sph.solver_nonlocal_sph import SolverNonlocalSPH
+
+    m = d.builder.finalize(device)
+    config.setdefault("max_substeps", 256)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = SolverNonlocalSPH(m, SolverNonlocalSPH.Config(dimension=d.dimension, **config))
+    s0, s1 = m.state(), m.state()
+    frame = d.period / frames_per_period
+    n = int(round(periods * frames_per_period)) if periods else int(round(ms * 1.0e-3 / frame))
+    rows = []
+    for k in range(n):
+        s.step(s0, s1, None, None, frame)
+        s0, s1 = s1, s0
+        rows.append(dict(d.measure(s0), t=(k + 1) * frame))
+    period = float("nan")
+    if periods:
+        period = oscillation_period(np.array([r["t"] for r in rows]), np.array([r["semi_axis"] for r in rows]))
+        period /= d.period
+    return rows, period, s

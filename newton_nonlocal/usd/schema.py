@@ -81,6 +81,8 @@ MATERIAL_ATTRS = (
     SchemaAttr("model", "token", None, "-", "Material model (required).", tokens=MATERIAL_MODELS),
     SchemaAttr("density", "float", 1000.0, "kg/m^3", "Rest density (all models)."),
     SchemaAttr("viscosity", "float", 1.0e-3, "Pa s", "Dynamic viscosity (fluid; viscoelastic)."),
+    SchemaAttr("surfaceTension", "float", 0.0, "N/m", "Surface tension against air (fluid; water 0.0728); 0 runs no "
+               "surface-tension kernel. Experimental: see docs/surface.md for what holds."),
     SchemaAttr("youngsModulus", "float", 1.0e6, "Pa", "Young's modulus E (elastic, cloth, rod, plastic, "
                "viscoelastic)."),
     SchemaAttr("poissonsRatio", "float", 0.25, "-", "Poisson's ratio in (-1, 0.5) (elastic, cloth, rod, plastic)."),

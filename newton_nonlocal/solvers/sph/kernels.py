@@ -27,7 +27,7 @@ printed eq. (83) has the opposite sign of ``n_ij``.
 import warp as wp
 
 from ...core.boundary import ShapeSet, shape_query, sweep_shape, table_lookup
-from ...core.kernels import cubic_kernel_derivative, pair_weight, speed_max  # noqa: F401 (speed_max: used by the solver)
+from ...core.kernels import cubic_kernel, cubic_kernel_derivative, pair_weight, speed_max  # noqa: F401 (speed_max: used by the solver)
 
 
 AIR_DIRICHLET = wp.constant(4.0)
@@ -67,16 +67,23 @@ def choose_substep(
     dx: float,
     g_mag: float,
     nu_max: float,
+    st_max: float,
+    capillary_cfl: float,
     max_substeps: int,
     timer: wp.array[float],
     counters: wp.array[wp.int32],
     stats: wp.array[float],
 ):
-    """CFL-limited substep that divides the remaining frame time evenly; capped at ``max_substeps``."""
+    """CFL-limited substep that divides the remaining frame time evenly; capped at ``max_substeps``.
+
+    Also limited by viscosity (0.1 dx^2 / nu) and, when surface tension runs (``st_max`` = max sigma / rho
+    [m^3/s^2] > 0), by capillary waves: capillary_cfl sqrt(dx^3 / (2 pi sigma / rho)) (Brackbill et al. 1992)."""
     u = vmax[0] + wp.sqrt(g_mag * dx)
     dt_lim = cfl * dx / wp.max(u, 1.0e-9)
     if nu_max > 0.0:
         dt_lim = wp.min(dt_lim, 0.1 * dx * dx / nu_max)
+    if st_max > 0.0:
+        dt_lim = wp.min(dt_lim, capillary_cfl * wp.sqrt(dx * dx * dx / (2.0 * wp.pi * st_max)))
     rem = timer[0]
     left = wp.max(max_substeps - counters[0], 1)
     n = wp.min(wp.max(int(wp.ceil(rem / dt_lim - 1.0e-4)), 1), left)
@@ -144,7 +151,6 @@ def viscosity_forces(
     mu_i = mat_viscosity[material[i]]
     xi = x[i]
     vi = v[i]
-    h = proto.h
     V = wp.pow(proto.dx, float(proto.dim))
     acc = wp.vec3(0.0)
     for k in range(nbr_n[i]):
@@ -152,13 +158,18 @@ def viscosity_forces(
         mu = 0.5 * (mu_i + mat_viscosity[material[j]])
         if mu <= 0.0:
             continue
-        xij = xi - x[j]
-        r = wp.length(xij)
-        if r < 1.0e-12:
-            continue
-        gw = cubic_kernel_derivative(r, h, proto.dim) * xij / r
-        acc += (2.0 * float(proto.dim + 2) * V * V * mu * wp.dot(vi - v[j], xij) / (r * r + 0.01 * h * h)) * gw
+        acc += pair_viscous_force(xi - x[j], vi - v[j], mu, V, proto)
     v_star[i] = v_star[i] + timer[1] * acc / mass[i]
+
+
+@wp.func
+def pair_viscous_force(xij: wp.vec3, vij: wp.vec3, mu: float, V: float, proto: Prototype) -> wp.vec3:
+    """Viscous force [N] on i from j of the pair form of :func:`viscosity_forces` (zero for coincident particles)."""
+    r = wp.length(xij)
+    if r < 1.0e-12:
+        return wp.vec3(0.0)
+    gw = cubic_kernel_derivative(r, proto.h, proto.dim) * xij / r
+    return (2.0 * float(proto.dim + 2) * V * V * mu * wp.dot(vij, xij) / (r * r + 0.01 * proto.h * proto.h)) * gw
 
 
 @wp.func
@@ -301,13 +312,18 @@ def compute_rhs(
     pressure: wp.array[float],
     density_feedback: float,
     warm_start: float,
+    air_pressure: wp.array[float],
+    has_air_pressure: int,
     timer: wp.array[float],
     # outputs
     rhs: wp.array[float],
     diag_inv: wp.array[float],
     s: wp.array[float],
 ):
-    """Right-hand side (eq. 92 + density feedback), Jacobi diagonal, and the warm start s = p dt^2."""
+    """Right-hand side (eq. 92 + density feedback), Jacobi diagonal, and the warm start s = p dt^2.
+
+    With ``has_air_pressure``, the air ghosts carry the pressure ``air_pressure`` [Pa] at the surface instead of 0
+    (mirrored ghost ``p_air = 2 P - p_i``, see ``AIR_DIRICHLET``): the Laplace jump of surface tension."""
     i = wp.tid()
     if active[i] == 0:
         rhs[i] = 0.0
@@ -344,6 +360,8 @@ def compute_rhs(
     rho0 = mat_density[material[i]]
     e = wp.max(density[i] / rho0 - 1.0, 0.0)
     rhs[i] = density_feedback * e / float(proto.dim) - dt * div
+    if has_air_pressure != 0:
+        rhs[i] += AIR_DIRICHLET * a_air[i] * bi * air_pressure[i] * dt * dt
     diag_inv[i] = 1.0 / diag
     s[i] = warm_start * pressure[i] * dt * dt
 
@@ -412,6 +430,8 @@ def apply_pressure(
     a_air: wp.array[float],
     b_inv: wp.array[float],
     s: wp.array[float],
+    air_pressure: wp.array[float],
+    has_air_pressure: int,
     plane_axis: int,
     timer: wp.array[float],
     # outputs
@@ -472,8 +492,12 @@ def apply_pressure(
             S_a = t[2] * n_a
         else:
             M += (a / proto.A0) * full * wp.identity(3, dtype=float)  # (nearly) isolated particle
-        # ghost air pairs carry the mirrored pressure (see AIR_DIRICHLET): sum w (p_air - p_i) n / r = -2 p_i S_a
-        grad -= 2.0 * si * S_a
+        # ghost air pairs carry the mirrored pressure (see AIR_DIRICHLET): sum w (p_air - p_i) n / r = -2 p_i S_a,
+        # or with a surface pressure P (p_air = 2 P - p_i): 2 (P - p_i) S_a
+        s_air = float(0.0)
+        if has_air_pressure != 0:
+            s_air = air_pressure[i] * dt * dt
+        grad += 2.0 * (s_air - si) * S_a
     if plane_axis >= 0:
         e = wp.vec3(0.0)
         e[plane_axis] = 1.0
@@ -643,14 +667,19 @@ def min_wall_distance(
 
 @wp.kernel
 def cavitate(active: wp.array[wp.int32], density: wp.array[float], material: wp.array[wp.int32],
-             mat_density: wp.array[float], threshold: float, s: wp.array[float]):
-    """A particle more than ``threshold`` below its rest density (spray, a fragmenting sheet) holds no tension:
-    s_i = max(s_i, 0). See SolverNonlocalSPH.Config.cavitation_threshold."""
+             mat_density: wp.array[float], threshold: float, air_pressure: wp.array[float], has_air_pressure: int,
+             timer: wp.array[float], s: wp.array[float]):
+    """Clamp the pressure of under-dense particles to >= 0, or to >= the (negative) surface pressure of a concave
+    surface when surface tension runs."""
     i = wp.tid()
     if active[i] == 0:
         return
-    if density[i] < (1.0 - threshold) * mat_density[material[i]] and s[i] < 0.0:
-        s[i] = 0.0
+    floor = float(0.0)
+    if has_air_pressure != 0:
+        dt = timer[1]
+        floor = wp.min(air_pressure[i] * dt * dt, 0.0)
+    if density[i] < (1.0 - threshold) * mat_density[material[i]] and s[i] < floor:
+        s[i] = floor
 
 
 @wp.kernel
@@ -891,3 +920,208 @@ def proxy_impulse(body_inv_mass: wp.array[float], body_inv_inertia: wp.array[wp.
     v = qd[b]
     qd[b] = wp.spatial_vector(wp.spatial_top(v) + body_inv_mass[b] * wp.spatial_top(J),
                               wp.spatial_bottom(v) + Iw * wp.spatial_bottom(J))
+
+
+# ----------------------------------------------------------------------------- surface tension (eq. 95-96)
+SURFACE_AIR_MIN = 0.05
+SURFACE_AIR_FULL = 0.15
+"""A particle belongs to the free surface by the fraction of its prototype neighbourhood that is missing to air,
+``a_i / A_0`` (the coefficient of the air Dirichlet condition, so the particles that carry the surface pressure
+are exactly those the pressure solve sees air at): its weight in its neighbours' curvature and surface pressure
+ramps from 0 at ``SURFACE_AIR_MIN`` to 1 at ``SURFACE_AIR_FULL``. On a flat lattice the top layer misses 0.31
+(2D, h = 2.2 dx; 3D 0.25; h = 3 dx: 0.35), the second 0.003 (0.045 at h = 3 dx). A particle that surfaces joins
+gradually. (The colour-gradient magnitude, tried first, drops at a crowded tip - a close neighbour adds to the
+Shepard sum but not to the gradient - and the tip then fell out of the surface: a 2D drop burst; docs/surface.md.)"""
+
+
+@wp.func
+def surface_weight(a_air: float, A0: float) -> float:
+    """Weight in [0, 1] of a particle with air coefficient ``a_air`` as a member of the surface."""
+    return wp.clamp((a_air / A0 - SURFACE_AIR_MIN) / (SURFACE_AIR_FULL - SURFACE_AIR_MIN), 0.0, 1.0)
+
+
+@wp.kernel
+def surface_normals(
+    x: wp.array[wp.vec3],
+    nbr: wp.array[wp.int32],
+    nbr_n: wp.array[wp.int32],
+    capacity: int,
+    active: wp.array[wp.int32],
+    a_air: wp.array[float],
+    proto: Prototype,
+    # outputs
+    normal: wp.array[wp.vec3],
+    weight: wp.array[float],
+):
+    """Surface weight (:func:`surface_weight`) and outward unit normal ``-grad c / |grad c|`` of each surface
+    particle, with the colour gradient of thesis eq. (96), ``grad c_i = sum_j grad W_ij / sum_j W_ij`` (c = 1 on
+    particles; uniform volumes cancel; the Shepard sum includes the particle itself). Zero off the surface."""
+    i = wp.tid()
+    normal[i] = wp.vec3(0.0)
+    weight[i] = 0.0
+    if active[i] == 0:
+        return
+    wgt = surface_weight(a_air[i], proto.A0)
+    if wgt == 0.0:
+        return
+    xi = x[i]
+    g = wp.vec3(0.0)
+    shep = cubic_kernel(0.0, proto.h, proto.dim)
+    for k in range(nbr_n[i]):
+        j = nbr[i * capacity + k]
+        if active[j] == 0:
+            continue
+        d = xi - x[j]
+        r = wp.length(d)
+        if r > 1.0e-9 * proto.h:
+            g += cubic_kernel_derivative(r, proto.h, proto.dim) / r * d
+        shep += cubic_kernel(r, proto.h, proto.dim)
+    gl = wp.length(g / shep)
+    if gl * proto.h > 1.0e-4:
+        normal[i] = -g / wp.length(g)
+        weight[i] = wgt
+
+
+@wp.kernel
+def surface_curvature(
+    x: wp.array[wp.vec3],
+    nbr: wp.array[wp.int32],
+    nbr_n: wp.array[wp.int32],
+    capacity: int,
+    active: wp.array[wp.int32],
+    weight: wp.array[float],
+    normal: wp.array[wp.vec3],
+    kappa_max: float,
+    proto: Prototype,
+    # outputs
+    curvature: wp.array[float],
+):
+    """Total curvature ``kappa_i`` [1/m] (sum of the principal curvatures, > 0 on a convex drop) of the surface
+    particles from the positions of their surface neighbours (the Laplace-Beltrami operator of the position,
+    ``Delta_s x = -kappa n``): a neighbour at tangential distance ``t`` lies ``kappa t^2 / (2 (dim - 1))`` below
+    the tangent plane on average, so
+    ``kappa_i = -2 (dim - 1) sum_j w_j W_ij (x_j - x_i) . n_i / sum_j w_j W_ij |P (x_j - x_i)|^2``
+    (``P = I - n_i n_i^T``, ``w_j`` the surface weights). It sees a single particle sticking out of the surface,
+    which the divergence of the normals (smooth over the support) does not. Clamped to ``|kappa| <= kappa_max``;
+    zero off the surface."""
+    i = wp.tid()
+    if active[i] == 0 or weight[i] == 0.0:
+        curvature[i] = 0.0
+        return
+    ni = normal[i]
+    xi = x[i]
+    num = float(0.0)
+    den = float(0.0)
+    for k in range(nbr_n[i]):
+        j = nbr[i * capacity + k]
+        if active[j] == 0:
+            continue
+        wj = weight[j]
+        if wj == 0.0:
+            continue
+        d = x[j] - xi
+        w = wj * cubic_kernel(wp.length(d), proto.h, proto.dim)
+        dn = wp.dot(d, ni)
+        num += w * dn
+        den += w * (wp.length_sq(d) - dn * dn)
+    vol = proto.dx
+    for _ in range(proto.dim - 1):
+        vol = vol * proto.dx
+    # regularised by a hundredth of a flat surface particle's tangential moment (den V / dx^2 is about 0.5 there at
+    # h = 2.2 dx, 2D): continuous where the surface neighbours thin out (a hard cut-off switched the curvature of
+    # such particles on and off between substeps)
+    den0 = 0.005 * proto.dx * proto.dx / vol
+    kap = -2.0 * float(proto.dim - 1) * num / (den + den0)
+    curvature[i] = wp.clamp(kap, -kappa_max, kappa_max)
+
+
+@wp.kernel
+def surface_pressure(
+    x: wp.array[wp.vec3],
+    nbr: wp.array[wp.int32],
+    nbr_n: wp.array[wp.int32],
+    capacity: int,
+    active: wp.array[wp.int32],
+    material: wp.array[wp.int32],
+    mat_sigma: wp.array[float],
+    weight: wp.array[float],
+    curvature: wp.array[float],
+    proto: Prototype,
+    # outputs
+    air_pressure: wp.array[float],
+):
+    """Pressure of the air at each particle's free surface [Pa]: ``sigma kappa`` (Young-Laplace), with the
+    curvature averaged over the surface particles within the support (kernel times surfaceness weights), so that
+    particles below the top layer, which also miss air, see the jump of the surface above them, and moved from
+    the particle centres to the Dirichlet surface half a spacing outside them."""
+    i = wp.tid()
+    if active[i] == 0:
+        air_pressure[i] = 0.0
+        return
+    xi = x[i]
+    num = float(0.0)
+    den = float(0.0)
+    w0 = weight[i] * cubic_kernel(0.0, proto.h, proto.dim)
+    num = w0 * curvature[i]
+    den = w0
+    for k in range(nbr_n[i]):
+        j = nbr[i * capacity + k]
+        if active[j] == 0:
+            continue
+        w = weight[j] * cubic_kernel(wp.length(xi - x[j]), proto.h, proto.dim)
+        num += w * curvature[j]
+        den += w
+    # normalised by at least one full surface particle's weight: a particle whose only surface neighbour is one
+    # that is just joining (weight near 0) does not take that neighbour's curvature at full strength
+    kap = num / wp.max(den, cubic_kernel(0.0, proto.h, proto.dim))
+    # the curvature is measured at the surface particles' centres; the Dirichlet surface of the solve lies half a
+    # spacing further out (AIR_DIRICHLET): offset-surface curvature, exact for a sphere or cylinder (bounded where
+    # a concave surface's radius is near half a spacing)
+    kmax = 1.0 / proto.dx
+    kap = wp.clamp(kap / wp.max(1.0 + kap * proto.dx / (2.0 * float(proto.dim - 1)), 0.5), -kmax, kmax)
+    air_pressure[i] = mat_sigma[material[i]] * kap
+
+
+@wp.kernel
+def surface_viscosity(
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    nbr: wp.array[wp.int32],
+    nbr_n: wp.array[wp.int32],
+    capacity: int,
+    active: wp.array[wp.int32],
+    material: wp.array[wp.int32],
+    mat_viscosity: wp.array[float],
+    mat_surface_viscosity: wp.array[float],
+    weight: wp.array[float],
+    mass: wp.array[float],
+    proto: Prototype,
+    timer: wp.array[float],
+    v_star: wp.array[wp.vec3],
+):
+    """Raises the viscosity of surface pairs to the grid-scale floor ``mat_surface_viscosity`` [Pa s] (the pair's
+    larger surface weight times the part of the floor above the physical viscosity; see
+    ``SolverNonlocalSPH.Config.surface_damping``), with the pair force of :func:`viscosity_forces`."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    xi = x[i]
+    vi = v[i]
+    wi = weight[i]
+    mi = material[i]
+    V = wp.pow(proto.dx, float(proto.dim))
+    acc = wp.vec3(0.0)
+    for k in range(nbr_n[i]):
+        j = nbr[i * capacity + k]
+        if active[j] == 0:
+            continue
+        w = wp.max(wi, weight[j])
+        if w == 0.0:
+            continue
+        mj = material[j]
+        extra = 0.5 * (mat_surface_viscosity[mi] + mat_surface_viscosity[mj]) - 0.5 * (
+            mat_viscosity[mi] + mat_viscosity[mj])
+        if extra <= 0.0:
+            continue
+        acc += pair_viscous_force(xi - x[j], vi - v[j], w * extra, V, proto)
+    v_star[i] = v_star[i] + timer[1] * acc / mass[i]

@@ -59,6 +59,64 @@ class _Viscosity(Effect):
         )
 
 
+class _SurfaceTension(Effect):
+    """Surface tension as the Young-Laplace jump at the free surface (enabled only if some fluid material has
+    ``surface_tension > 0``; thesis 4.4, see docs/surface.md).
+
+    The surface particles are those the pressure solve sees air at (weights ramp with the missing air fraction,
+    kernels.SURFACE_AIR_MIN); their outward normals come from the colour gradient of eq. (96); the curvature
+    from the positions of the surface neighbours (the surface Laplacian of the position,
+    kernels.surface_curvature). The air ghosts of the pressure solve then carry ``sigma kappa`` instead of 0 (a
+    ghost-fluid Dirichlet condition), so the jump needs no calibration constant and adds no body force that the
+    projection would have to cancel. Users set sigma [N/m]. Arrays: a vec3 and three floats per particle (24 B).
+    """
+
+    name = "surface_tension"
+
+    def __init__(self, solver, sigma: np.ndarray, density: np.ndarray):
+        super().__init__(solver)
+        n, dev = solver._n, solver.device
+        self.sigma = wp.array(np.asarray(sigma, np.float32), dtype=float, device=dev)
+        c = solver.config.surface_damping
+        mu_s = c * np.sqrt(np.asarray(density, np.float64) * np.asarray(sigma, np.float64) * solver.spacing)
+        self.damping = c > 0.0
+        self.mu_surface = wp.array(mu_s.astype(np.float32), dtype=float, device=dev)
+        import warnings
+
+        warnings.warn(
+            "SolverNonlocalSPH: surface tension is experimental. Measured (docs/surface.md): the Laplace jump of a "
+            "drop holds within 1 % and the mode-2 period within 5-10 % at 10-20 spacings per radius, but 2D water "
+            "drops burst after 1-2 oscillation periods (or ~10-20 ms at rest), and a square block's corners burst "
+            "at once. Sample drops with add_fluid_sphere.", stacklevel=3)
+        self.normal = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.weight = wp.zeros(n, dtype=float, device=dev)
+        self.curvature = wp.zeros(n, dtype=float, device=dev)
+        self.air_pressure = wp.zeros(n, dtype=float, device=dev)
+
+    def apply(self, ctx):
+        s = self.solver
+        nl = s.neighbors
+        dev = s.device
+        pressure = s.pipeline.get("pressure")
+        pressure.weights(ctx)  # this substep's air coefficients (the pressure effect reuses them)
+        self.launch(kernels.surface_normals, dim=s._n,
+                    inputs=[ctx.x, nl.nbr, nl.n, nl.capacity, s._active, pressure.a_air, s._proto],
+                    outputs=[self.normal, self.weight], device=dev)
+        self.launch(kernels.surface_curvature, dim=s._n,
+                    inputs=[ctx.x, nl.nbr, nl.n, nl.capacity, s._active, self.weight, self.normal, 1.0 / s.spacing,
+                            s._proto],
+                    outputs=[self.curvature], device=dev)
+        self.launch(kernels.surface_pressure, dim=s._n,
+                    inputs=[ctx.x, nl.nbr, nl.n, nl.capacity, s._active, s._material, self.sigma, self.weight,
+                            self.curvature, s._proto],
+                    outputs=[self.air_pressure], device=dev)
+        if self.damping:
+            self.launch(kernels.surface_viscosity, dim=s._n,
+                        inputs=[ctx.x, ctx.v, nl.nbr, nl.n, nl.capacity, s._active, s._material, s._mat_viscosity,
+                                self.mu_surface, self.weight, s.model.particle_mass, s._proto, s._timer],
+                        outputs=[s._v_star], device=dev)
+
+
 class _Pressure(Effect):
     """Variational pressure projection (eq. 79-94), matrix-free Jacobi-preconditioned CG (:class:`~newton_nonlocal.core.pcg.PCG`, always on)."""
 
@@ -76,6 +134,9 @@ class _Pressure(Effect):
         cfg = solver.config
         self.atol = cfg.density_tolerance * math.sqrt(max(solver.fluid_count, 1)) / cfg.dimension
         self.coupling = None  # the body_reaction effect, when the fluid pushes dynamic bodies
+        self.air_pressure = wp.zeros(1, dtype=float, device=dev)  # placeholder; surface_tension links its own
+        self.has_air_pressure = 0
+        self._weights_done = False
         self.cg = PCG(n, dev, self._matvec, self.diag_inv, self.atol, cfg.max_pressure_iterations,
                       launch=solver.pipeline.launcher(self.name), rtol=cfg.relative_tolerance,
                       floor=1.0e-3 * self.atol)
@@ -93,18 +154,29 @@ class _Pressure(Effect):
         if self.coupling is not None:
             self.coupling.matvec_add(x, z, alpha)
 
-    def apply(self, ctx):
+    def weights(self, ctx):
+        """alpha_hat, the air coefficients and the density of this substep (once; the surface_tension effect,
+        which runs first, needs the air coefficients too)."""
+        if self._weights_done:
+            return
         s = self.solver
         nl = s.neighbors
-        dev = s.device
         self.launch(
             kernels.compute_weights,
             dim=s._n,
             inputs=[ctx.x, nl.nbr, nl.n, nl.capacity, s._active, s._world, s._material, s._mat_density, s._shapes,
                     s._proto],
             outputs=[self.alpha_hat, self.a_air, self.b_inv, s._density, s._stats],
-            device=dev,
+            device=s.device,
         )
+        self._weights_done = True
+
+    def apply(self, ctx):
+        s = self.solver
+        nl = s.neighbors
+        dev = s.device
+        self.weights(ctx)
+        self._weights_done = False  # the next substep computes them again
         if self.coupling is not None:
             s._x_ref = ctx.x
             self.coupling.pre_rhs(self)
@@ -113,7 +185,8 @@ class _Pressure(Effect):
             dim=s._n,
             inputs=[ctx.x, s._v_star, nl.nbr, nl.n, nl.capacity, s._active, s._world, s._material, s._mat_density,
                     s._shapes, s._proto, self.alpha_hat, self.a_air, self.b_inv, s._density, s._pressure,
-                    s.config.density_feedback, float(s.config.warm_start), s._timer],
+                    s._density_feedback, float(s.config.warm_start), self.air_pressure, self.has_air_pressure,
+                    s._timer],
             outputs=[self.rhs, self.diag_inv, self.s],
             device=dev,
         )
@@ -124,13 +197,15 @@ class _Pressure(Effect):
         self.launch(kernels.accumulate_iterations, dim=1, inputs=[self.cg.scalars, s._stats], device=dev)
         if s.config.cavitation_threshold is not None:
             self.launch(kernels.cavitate, dim=s._n,
-                        inputs=[s._active, s._density, s._material, s._mat_density, float(s.config.cavitation_threshold)],
+                        inputs=[s._active, s._density, s._material, s._mat_density, float(s.config.cavitation_threshold),
+                                self.air_pressure, self.has_air_pressure, s._timer],
                         outputs=[self.s], device=dev)
         self.launch(
             kernels.apply_pressure,
             dim=s._n,
             inputs=[ctx.x, s._v_star, nl.nbr, nl.n, nl.capacity, s._active, s._world, s._shapes, s._proto,
-                    self.alpha_hat, self.a_air, self.b_inv, self.s, s._plane_axis, s._timer],
+                    self.alpha_hat, self.a_air, self.b_inv, self.s, self.air_pressure, self.has_air_pressure,
+                    s._plane_axis, s._timer],
             outputs=[ctx.v, s._pressure],
             device=dev,
         )
@@ -291,7 +366,8 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
 
     Each :meth:`step` advances one *frame* ``dt`` in CFL-limited substeps chosen on the device (no host
     round trip; the whole step can be captured in a CUDA graph). Per substep the pipeline runs
-    :attr:`active_effects` in order: ``forces`` -> [``viscosity``] -> ``pressure`` -> ``advect``.
+    :attr:`active_effects` in order: ``forces`` -> [``viscosity``] -> [``surface_tension``] -> ``pressure`` ->
+    ``advect``.
 
     Fluid particles are the model particles with a material (``model.sph.material >= 0``), created by the
     authoring helpers (:func:`newton_nonlocal.add_fluid_box` ...). Spacing is twice the particle radius.
@@ -326,8 +402,11 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         ``density_tolerance`` per substep (a resting column's first substep, a rotating patch)."""
         max_pressure_iterations: int = 100
         """Accuracy knob: cap on CG iterations per substep."""
-        density_feedback: float = 1.0
-        """Fraction of the measured compression removed per substep (0: divergence-free projection only)."""
+        density_feedback: float | None = None
+        """Fraction of the measured compression removed per substep (0: divergence-free projection only). None
+        (default): 1.0, or 0.0 when surface tension runs: its capillary substeps are far shorter than the CFL step,
+        and removing a drop's sampling compression in one of them kicks with compression x dx / dt (measured on a
+        2D water drop, docs/surface.md)."""
         cavitation_threshold: float | None = 0.15
         """A particle whose density estimate is more than this fraction below rest (spray, a fragmenting sheet: the
         fluid is no longer a continuum there; also the outermost free-surface layer, whose kernel sum the air cuts
@@ -347,6 +426,18 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         """Start each pressure solve from the previous substep's pressure."""
         cfl: float = 0.4
         """Accuracy knob: substep dt <= cfl * spacing / (|v|max + sqrt(|g| spacing))."""
+        surface_damping: float = 0.08
+        """Accuracy/stability knob (surface tension only): the viscosity of pairs in the surface layer is raised to
+        at least ``surface_damping * sqrt(rho sigma dx)`` [Pa s], i.e. the Ohnesorge number of the shortest
+        resolved capillary wave is kept at or above this (0: off). Measured on a 2D water drop (R = 20 dx,
+        benchmarks/surface_tension.py): 0 and 0.02 burst within 1.6 periods, 0.04 holds 10 ms at rest but not 20,
+        0.08 holds 4 periods (period within 2 %) and 20 ms at rest; the price is a faster decay of the drop's
+        oscillation than water's viscosity alone gives (docs/surface.md)."""
+        capillary_cfl: float = 0.5
+        """Accuracy knob (surface tension only): substep dt <= capillary_cfl * sqrt(rho dx^3 / (2 pi sigma)), the
+        period of the shortest capillary wave the particles resolve (Brackbill et al. 1992 use 1). Measured on a
+        2D water drop: 0.125 burst, 0.25 was stable with a 6 % period error, 0.5 gives 2-4 % at half the cost
+        (docs/surface.md): the explicit Laplace pressure gains energy per substep, not per unit time."""
         max_substeps: int = 64
         """Cap on substeps per step; at the cap the remaining frame time is split evenly (reported)."""
         boundary_clearance: float = 0.5
@@ -380,12 +471,16 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
                 bad("relative_tolerance", "must be in [0, 1) (0 switches it off)")
             if self.max_pressure_iterations < 1:
                 bad("max_pressure_iterations", "must be >= 1")
-            if not (0.0 <= self.density_feedback <= 1.0):
+            if self.density_feedback is not None and not (0.0 <= self.density_feedback <= 1.0):
                 bad("density_feedback", "must be in [0, 1]")
             if self.cavitation_threshold is not None and not (0.0 < self.cavitation_threshold < 1.0):
                 bad("cavitation_threshold", "must be in (0, 1) (a relative under-density) or None")
             if not (0.0 < self.cfl <= 1.0):
                 bad("cfl", "must be in (0, 1]")
+            if not (0.0 <= self.surface_damping <= 1.0):
+                bad("surface_damping", "must be in [0, 1] (a grid-scale Ohnesorge number; 0 switches it off)")
+            if not (0.0 < self.capillary_cfl <= 1.0):
+                bad("capillary_cfl", "must be in (0, 1]")
             if self.max_substeps < 1:
                 bad("max_substeps", "must be >= 1")
             if not (0.0 < self.boundary_clearance <= 1.0):
@@ -402,7 +497,8 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
     def register_custom_attributes(cls, builder: ModelBuilder) -> None:
         """Declare the ``sph`` namespace on ``builder`` (idempotent). Call before adding fluid.
 
-        - frequency ``sph:material`` with ``sph:material_density`` [kg/m^3] and ``sph:material_viscosity`` [Pa s];
+        - frequency ``sph:material`` with ``sph:material_density`` [kg/m^3], ``sph:material_viscosity`` [Pa s]
+          and ``sph:material_surface_tension`` [N/m];
         - per particle ``sph:material`` (int32, -1 = not a fluid particle, offset by ``replicate``);
         - per particle state outputs ``sph:density`` [kg/m^3] and ``sph:pressure`` [Pa].
         """
@@ -417,6 +513,10 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         )
         builder.add_custom_attribute(
             CA(name="material_viscosity", frequency=f"{NAMESPACE}:material", dtype=wp.float32, namespace=NAMESPACE)
+        )
+        builder.add_custom_attribute(
+            CA(name="material_surface_tension", frequency=f"{NAMESPACE}:material", dtype=wp.float32,
+               namespace=NAMESPACE)
         )
         builder.add_custom_attribute(
             CA(name="material", frequency=F.PARTICLE, dtype=wp.int32, namespace=NAMESPACE, default=-1,
@@ -489,6 +589,11 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         self._g_mag = float(np.max(np.linalg.norm(g, axis=1))) if len(g) else 0.0
         nu = mat_visc[used] / mat_density[used]
         self._nu_max = float(np.max(nu)) if len(nu) else 0.0
+        mat_sigma = (ns.material_surface_tension.numpy() if hasattr(ns, "material_surface_tension")
+                     else np.zeros(len(mat_density), np.float32))
+        self._st_max = float(np.max(mat_sigma[used] / mat_density[used])) if len(used) else 0.0
+        fb = cfg.density_feedback
+        self._density_feedback = float(fb) if fb is not None else (0.0 if self._st_max > 0.0 else 1.0)
         self._clearance = cfg.boundary_clearance * dx
         self._plane_axis = cfg.plane_axis if cfg.dimension == 2 else -1
 
@@ -514,7 +619,10 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         self.pipeline.add(_Forces(self))
         if np.any(mat_visc[used] > 0.0):
             self.pipeline.add(_Viscosity(self))
-        self.pipeline.add(_Pressure(self))
+        st = self.pipeline.add(_SurfaceTension(self, mat_sigma, mat_density)) if self._st_max > 0.0 else None
+        pressure = self.pipeline.add(_Pressure(self))
+        if st is not None:
+            pressure.air_pressure, pressure.has_air_pressure = st.air_pressure, 1
         if cfg.body_coupling != "none" and self._dynamic_bodies(model):
             self.pipeline.get("pressure").coupling = self.pipeline.add(_BodyReaction(self, cfg.body_coupling == "implicit"))
         self.pipeline.add(_Advect(self))
@@ -637,7 +745,7 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         pl = s.pipeline
         pl.launch("step", kernels.speed_max, dim=s._n, inputs=[ctx.v, s._active, s._vmax], device=dev)
         pl.launch("step", kernels.choose_substep, dim=1,
-                  inputs=[s._vmax, cfg.cfl, s.spacing, s._g_mag, s._nu_max, cfg.max_substeps, s._timer,
+                  inputs=[s._vmax, cfg.cfl, s.spacing, s._g_mag, s._nu_max, s._st_max, cfg.capillary_cfl, cfg.max_substeps, s._timer,
                           s._counters, s._stats], device=dev)
         s.neighbors.build(ctx.x, s._active, s._world, s.h, launch=pl.launcher("neighbors"))
         pl.run(ctx)
