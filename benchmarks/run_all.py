@@ -13,6 +13,8 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
    (``docs/data/pd_cantilever_frequency.csv``; the static sag, ~30 min more, is ``pd_cantilever.py --static --docs``);
 4. ``effect_cost.py``: what each optional SolverNonlocalSPH effect costs and whether the costs add up;
 4b. ``pd_plastic_cost.py``: the Drucker-Prager column's collapse against iterations, substeps and spacing;
+4c. ``surface_tension.py``: card 6 drops, Laplace and period errors against spacing, ``capillary_cfl`` and
+    ``surface_damping`` (``docs/data/surface_tension_cpu.csv``, ``docs/img/surface_tension_cpu.png``);
 5. ``peers_side_by_side.py --case A``: SPlisHSPlasH DFSPH at the same set-up (skipped, and said so, when
    ``pysplishsplash`` is not installed).
 
@@ -69,6 +71,10 @@ def run_studies(out: Path) -> list[str]:
     shutil.copy(out / "pd_plastic_cost.csv", DATA / "pd_plastic_cost.csv")
     shutil.copy(out / "pd_plastic_cost.png", IMG / "pd_plastic_cost.png")
     log.append(f"pd_plastic_cost.py: {w:.0f} s")
+    w = _run("surface_tension.py", [], out)
+    shutil.copy(out / "surface_tension.csv", DATA / "surface_tension_cpu.csv")
+    shutil.copy(out / "surface_tension.png", IMG / "surface_tension_cpu.png")
+    log.append(f"surface_tension.py: {w:.0f} s")
     if importlib.util.find_spec("pysplishsplash") is not None:
         w = _run("peers_side_by_side.py", ["--case", "A"], out)
         log.append(f"peers_side_by_side.py --case A: {w:.0f} s")
@@ -177,6 +183,24 @@ def compose(log: list[str]) -> Path:
         flags = pareto([(e, c) for _, e, c in pts])
         for (name, e, c), p in sorted(zip(pts, flags), key=lambda t: t[0][2]):
             lines.append(f"| {name} | {e:.1f} % | {c:.2f} s | {'**P**' if p else ''} |")
+    if (DATA / "surface_tension_cpu.csv").exists():
+        rows = _rows(DATA / "surface_tension_cpu.csv")
+        lines += ["", "## SolverNonlocalSPH: surface tension, oscillating water drop (card 6, experimental)", "",
+                  "Errors: |interior pressure / Laplace jump - 1| and |mode-2 period / inviscid - 1| over 1.6 periods "
+                  "of a 5 % elongated drop, R = 1 mm (`benchmarks/surface_tension.py`, docs/surface.md); burst: the "
+                  "fastest particle exceeded the capillary speed. Cost: wall time per simulated second. **P** marks "
+                  "the Pareto front of the period error among the runs that did not burst.", "",
+                  "| setting | particles | Laplace error | period error | burst | wall / sim s | Pareto |",
+                  "|---|---|---|---|---|---|---|"]
+        ok = [r for r in rows if r["burst"] == "no" and r["period_error"] not in ("", "nan")]
+        flags = dict(zip([id(r) for r in ok], pareto([(float(r["period_error"]), float(r["wall_s_per_sim_s"]))
+                                                       for r in ok])))
+        for r in sorted(rows, key=lambda r: float(r["wall_s_per_sim_s"])):
+            pe = r["period_error"]
+            pe = f"{100 * float(pe):.1f} %" if pe not in ("", "nan") else "-"
+            lines.append(f"| {r['dim']}D, R = {r['cells']} dx, {r['knob']} | {r['particles']} | "
+                         f"{100 * float(r['laplace_error']):.1f} % | {pe} | {r['burst']} | "
+                         f"{float(r['wall_s_per_sim_s']):.0f} s | {'**P**' if flags.get(id(r)) else ''} |")
     md = ROOT / "docs" / "accuracy-cost.md"
     md.write_text("\n".join(lines) + "\n")
     _plot(sph, peer, pd, IMG / "accuracy_cost_pareto.png")

@@ -6,7 +6,7 @@ along x and run for 1.6 mode-2 periods in frames of T / 100 (``newton_nonlocal.s
 Errors: |interior pressure / Laplace jump - 1| (mean over the second half), |period / inviscid reference - 1|
 (crossings of the semi-axis), and whether the drop burst (fastest particle above one capillary speed
 sqrt(sigma / (rho R))). Knobs, one at a time from the default (2D, 20 spacings per radius): spacing (10, 15, 20
-per radius; 3D at 10), ``capillary_cfl`` and ``surface_damping``. Cost: wall seconds per simulated second on this
+per radius; 3D at 10), ``capillary_cfl`` (default 0.5) and ``surface_damping`` (default 0.08). Cost: wall seconds per simulated second on this
 machine (CPU: ratios between rows only).
 
     python3 benchmarks/surface_tension.py [--out out/benchmarks] [--3d-fine]
@@ -60,8 +60,9 @@ def main():
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     runs = [dict(cells=10), dict(cells=15), dict(cells=20), dict(dim=3, cells=10),
-            dict(capillary_cfl=0.125), dict(capillary_cfl=0.5),
-            dict(surface_damping=0.0), dict(surface_damping=0.02), dict(surface_damping=0.08)]
+            dict(capillary_cfl=0.125), dict(capillary_cfl=0.25), dict(capillary_cfl=1.0),
+            dict(surface_damping=0.0), dict(surface_damping=0.02), dict(surface_damping=0.04),
+            dict(surface_damping=0.16)]
     if a.fine3d:
         runs.append(dict(dim=3, cells=20))
     rows = []

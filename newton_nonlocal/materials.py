@@ -34,6 +34,7 @@ class FluidMaterial:
         surface_tension: sigma [N/m] against air (water at 20 C: 0.0728). Zero (the default, also for
             :data:`WATER`) runs no surface-tension kernel; it matters where sigma / (rho g) is not small against
             the scene, i.e. below a few millimetres to centimetres (the capillary length of water is 2.7 mm).
+            Experimental (the solver warns): what holds and what does not is measured in docs/surface.md.
         name: label used in messages and reports.
 
     Raises:

@@ -19,6 +19,7 @@ EXAMPLES = [
     ("example_twisting_rod.py", ["--num-frames", "60"]),
     ("example_plastic_dent.py", ["--num-frames", "90"]),
     ("example_breaking_bar.py", ["--num-frames", "60"]),
+    ("example_oscillating_drop.py", ["--num-frames", "160"]),
 ]
 
 

@@ -84,10 +84,12 @@ class _SurfaceTension(Effect):
         import warnings
 
         warnings.warn(
-            "SolverNonlocalSPH: surface tension is experimental. Measured (docs/surface.md): the Laplace jump of a "
-            "drop holds within 1 % and the mode-2 period within 5-10 % at 10-20 spacings per radius, but 2D water "
-            "drops burst after 1-2 oscillation periods (or ~10-20 ms at rest), and a square block's corners burst "
-            "at once. Sample drops with add_fluid_sphere.", stacklevel=3)
+            "SolverNonlocalSPH: surface tension is experimental. Measured (docs/surface.md): a drop's Laplace jump "
+            "holds within 2 % and its mode-2 period within 2-5 % at 10-20 spacings per radius, drops stay together "
+            "for 4 periods or 20 ms at rest; but the corners of a lattice block (a square or cube of water) shoot "
+            "particles out within 1 ms, the oscillation decays about twice as fast as water's viscosity alone makes "
+            "it, and parasitic currents are ~1 % of the capillary speed. Sample drops with add_fluid_sphere.",
+            stacklevel=3)
         self.normal = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.weight = wp.zeros(n, dtype=float, device=dev)
         self.curvature = wp.zeros(n, dtype=float, device=dev)
@@ -427,17 +429,18 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         cfl: float = 0.4
         """Accuracy knob: substep dt <= cfl * spacing / (|v|max + sqrt(|g| spacing))."""
         surface_damping: float = 0.08
-        """Accuracy/stability knob (surface tension only): the viscosity of pairs in the surface layer is raised to
-        at least ``surface_damping * sqrt(rho sigma dx)`` [Pa s], i.e. the Ohnesorge number of the shortest
-        resolved capillary wave is kept at or above this (0: off). Measured on a 2D water drop (R = 20 dx,
-        benchmarks/surface_tension.py): 0 and 0.02 burst within 1.6 periods, 0.04 holds 10 ms at rest but not 20,
-        0.08 holds 4 periods (period within 2 %) and 20 ms at rest; the price is a faster decay of the drop's
-        oscillation than water's viscosity alone gives (docs/surface.md)."""
+        """Stability knob (surface tension only): the viscosity of pairs in the surface layer is raised to at least
+        ``surface_damping * sqrt(rho sigma dx)`` [Pa s], i.e. the Ohnesorge number of the shortest resolved
+        capillary wave is kept at or above this (0: off). Measured on a 2D water drop, R = 20 dx, 1.6 periods
+        (``benchmarks/surface_tension.py``): 0 and 0.02 burst; 0.04 / 0.08 / 0.16 give period errors of 3.7 / 2.5
+        / 2.1 %. Its price: the drop's oscillation decays about twice as fast as water's viscosity alone makes it
+        (docs/surface.md)."""
         capillary_cfl: float = 0.5
         """Accuracy knob (surface tension only): substep dt <= capillary_cfl * sqrt(rho dx^3 / (2 pi sigma)), the
-        period of the shortest capillary wave the particles resolve (Brackbill et al. 1992 use 1). Measured on a
-        2D water drop: 0.125 burst, 0.25 was stable with a 6 % period error, 0.5 gives 2-4 % at half the cost
-        (docs/surface.md): the explicit Laplace pressure gains energy per substep, not per unit time."""
+        period of the shortest capillary wave the particles resolve (Brackbill et al. 1992 use 1). Measured on the
+        same drop: 0.125 / 0.25 / 0.5 / 1 give period errors of 5.6 / 3.5 / 2.5 / 2.0 % and Laplace errors of
+        0.3 / 1.1 / 1.5 / 1.8 % at 1379 / 770 / 417 / 256 wall s per simulated s (2-core CPU); with
+        ``surface_damping = 0.04`` a shorter substep burst earlier (docs/surface.md)."""
         max_substeps: int = 64
         """Cap on substeps per step; at the cap the remaining frame time is split evenly (reported)."""
         boundary_clearance: float = 0.5
