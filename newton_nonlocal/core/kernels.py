@@ -11,10 +11,7 @@ import math
 import numpy as np
 import warp as wp
 
-__all__ = [
-    "cubic_kernel", "cubic_kernel_derivative", "pair_weight", "pair_weight_np",
-    "cubic_kernel_np", "cubic_kernel_derivative_np",
-]
+__all__ = ["cubic_kernel", "cubic_kernel_derivative", "pair_weight", "pair_weight_np"]
 
 
 @wp.func
@@ -77,22 +74,6 @@ def pair_weight_np(r: np.ndarray, h: float, dim: int) -> np.ndarray:
     s = 40.0 / (7.0 * math.pi * h * h) if dim == 2 else 8.0 / (math.pi * h**3)
     d = np.where(q <= 0.5, (18.0 * q**2 - 12.0 * q) / h, -6.0 * np.clip(1.0 - q, 0.0, None) ** 2 / h)
     return -np.asarray(r, dtype=np.float64) * s * np.where(q < 1.0, d, 0.0)
-
-
-def cubic_kernel_np(r: np.ndarray, h: float, dim: int) -> np.ndarray:
-    """NumPy twin of :func:`cubic_kernel` (float64)."""
-    q = np.asarray(r, dtype=np.float64) / h
-    s = 40.0 / (7.0 * math.pi * h * h) if dim == 2 else 8.0 / (math.pi * h**3)
-    w = np.where(q <= 0.5, 6.0 * q**3 - 6.0 * q**2 + 1.0, 2.0 * np.clip(1.0 - q, 0.0, None) ** 3)
-    return s * np.where(q < 1.0, w, 0.0)
-
-
-def cubic_kernel_derivative_np(r: np.ndarray, h: float, dim: int) -> np.ndarray:
-    """NumPy twin of :func:`cubic_kernel_derivative` (float64)."""
-    q = np.asarray(r, dtype=np.float64) / h
-    s = 40.0 / (7.0 * math.pi * h * h) if dim == 2 else 8.0 / (math.pi * h**3)
-    d = np.where(q <= 0.5, (18.0 * q**2 - 12.0 * q) / h, -6.0 * np.clip(1.0 - q, 0.0, None) ** 2 / h)
-    return s * np.where(q < 1.0, d, 0.0)
 
 
 @wp.kernel
