@@ -48,7 +48,7 @@ def test_schema_registered_with_fallbacks_equal_to_the_python_defaults():
     el, fl = nn.ElasticMaterial(), nn.FluidMaterial()
     pairs = {"density": el.density, "youngsModulus": el.youngs_modulus, "poissonsRatio": el.poisson_ratio,
              "damping": el.damping, "deviatoricFraction": el.deviatoric_fraction, "friction": el.friction,
-             "viscosity": fl.viscosity}
+             "viscosity": fl.viscosity, "surfaceTension": fl.surface_tension}
     for name, v in pairs.items():
         assert mat_def.GetAttributeFallbackValue(f"nonlocal:{name}") == pytest.approx(v, rel=1e-6), name
     assert fl.density == el.density
@@ -307,6 +307,22 @@ def test_zero_or_negative_spacing(tmp_path, spacing):
 def test_material_value_out_of_range_names_the_material(tmp_path):
     with pytest.raises(UsdSceneError, match=r"/World/Looks/Water: FluidMaterial\('Water'\)\.density = 0\.5 kg/m\^3"):
         import_usd(_minimal(tmp_path, material_kw={"density": 0.5}))
+
+
+def test_surface_tension_from_usd_switches_the_effect_on(tmp_path):
+    """nonlocal:surfaceTension on a fluid material reaches FluidMaterial and the solver runs surface_tension; a
+    value in mN/m by mistake is refused naming the material."""
+    import warnings
+
+    from newton_nonlocal.usd import SceneRunner
+
+    scene = import_usd(_minimal(tmp_path, material_kw={"surfaceTension": 0.0728}))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the experimental-effect warning
+        runner = SceneRunner(scene, "cpu")
+    assert "surface_tension" in runner.solvers["sph"].active_effects
+    with pytest.raises(UsdSceneError, match=r"/World/Looks/Water: .*surface_tension = 72\.8 N/m"):
+        import_usd(_minimal(tmp_path, name="mn.usda", material_kw={"surfaceTension": 72.8}))
 
 
 def test_open_mesh_cannot_be_volume_sampled(tmp_path):
