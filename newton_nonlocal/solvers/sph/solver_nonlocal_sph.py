@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,7 +69,9 @@ class _SurfaceTension(Effect):
     from the positions of the surface neighbours (the surface Laplacian of the position,
     kernels.surface_curvature). The air ghosts of the pressure solve then carry ``sigma kappa`` instead of 0 (a
     ghost-fluid Dirichlet condition), so the jump needs no calibration constant and adds no body force that the
-    projection would have to cancel. Users set sigma [N/m]. Arrays: a vec3 and three floats per particle (24 B).
+    projection would have to cancel. Users set sigma [N/m]. The surface layer's viscosity is raised to
+    ``Config.surface_damping * sqrt(rho sigma dx)`` (kernels.surface_viscosity), a numerical stabiliser. Arrays: a
+    vec3 and three floats per particle (24 B).
     """
 
     name = "surface_tension"
@@ -81,8 +84,6 @@ class _SurfaceTension(Effect):
         mu_s = c * np.sqrt(np.asarray(density, np.float64) * np.asarray(sigma, np.float64) * solver.spacing)
         self.damping = c > 0.0
         self.mu_surface = wp.array(mu_s.astype(np.float32), dtype=float, device=dev)
-        import warnings
-
         warnings.warn(
             "SolverNonlocalSPH: surface tension is experimental. Measured (docs/surface.md): a drop's Laplace jump "
             "holds within 2 % and its mode-2 period within 2-5 % at 10-20 spacings per radius, drops stay together "
