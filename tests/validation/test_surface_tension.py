@@ -49,11 +49,20 @@ def test_laplace_jump_2d_two_resolutions():
 
 
 def test_laplace_jump_3d():
-    """Card 6: 3D Laplace jump 2 sigma / R within 5 % at R / dx = 10 (mean over 1-2 ms). R / dx = 20 (33 k
-    particles) is GPU-sized (``benchmarks/surface_tension.py --3d-fine``)."""
+    """Card 6: 3D Laplace jump 2 sigma / R within 5 % at R / dx = 10 (mean over 1-2 ms)."""
     rows, _, _ = _run(drop(cells=10, dimension=3), ms=2.0)
     p = _late_pressure(rows)
     assert abs(p - 1.0) < 0.05, f"interior pressure {p:.4f} x 2 sigma/R"
+
+
+@pytest.mark.slow
+def test_laplace_jump_3d_at_20_spacings():
+    """Card 6: 3D Laplace jump within 5 % at R / dx = 20 (33,487 particles, 1.5 ms; measured 0.993, ~40 s here).
+    This spacing (50 um) is where the velocity update's float32 overflow froze the fluid (tests/unit/test_small_scales.py)."""
+    rows, _, _ = _run(drop(cells=20, dimension=3), ms=1.5)
+    p = _late_pressure(rows)
+    assert abs(p - 1.0) < 0.05, f"interior pressure {p:.4f} x 2 sigma/R"
+    assert max(r["vmax"] for r in rows) > 0.0  # the fluid moves (it was frozen by the overflow)
 
 
 @pytest.mark.slow

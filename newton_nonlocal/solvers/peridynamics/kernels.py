@@ -166,7 +166,7 @@ def shape_matrices(
     tr = K[0, 0] + K[1, 1] + K[2, 2]
     if tr > 0.0:
         K += (regularization * tr) * wp.identity(n=3, dtype=float)
-        kinv[i] = wp.inverse(K)
+        kinv[i] = wp.inverse(K / tr) / tr  # scaled: det(K) ~ dx^15 underflows float32 at millimetre spacing
     else:
         kinv[i] = wp.mat33(0.0)
     w0[i] = s

@@ -503,7 +503,8 @@ def apply_pressure(
         e[plane_axis] = 1.0
         M = M - wp.outer(M * e, e) - wp.outer(e, M * e) + (wp.dot(e, M * e) + full) * wp.outer(e, e)
     # reconstruct the particle velocity from its pair velocities (moment inverse; see docstring)
-    v[i] = vi - (ah * b_inv[i] / dt) * (wp.inverse(M) * grad)
+    # (inverted in units of the prototype moment: M's determinant over- or underflows float32 below ~0.1 mm spacing)
+    v[i] = vi - (ah * b_inv[i] / (dt * full)) * (wp.inverse(M / full) * grad)
     pressure[i] = si / (dt * dt)
 
 
