@@ -108,7 +108,8 @@ _CRATES = {}
 
 
 def _crate_run():
-    """``dam_break_crates.usda`` for 25 frames through the player: crate x before/after and the fastest particle."""
+    """``dam_break_crates.usda`` for 40 frames through the player: crate x before and after 25 frames, and the
+    fastest particle over the 40 frames."""
     if not _CRATES:
         from newton_nonlocal.usd import SceneRunner, import_usd
 
@@ -117,10 +118,12 @@ def _crate_run():
         assert "body_reaction" in runner.effects["sph"]
         x0 = runner.state.body_q.numpy()[:, 0].copy()
         vmax = 0.0
-        for _ in range(25):
+        for f in range(40):
             runner.step()
             vmax = max(vmax, float(np.max(np.linalg.norm(runner.state.particle_qd.numpy(), axis=1))))
-        _CRATES.update(x0=x0, x1=runner.state.body_q.numpy()[:, 0].copy(), vmax=vmax)
+            if f == 24:
+                _CRATES.update(x1=runner.state.body_q.numpy()[:, 0].copy())
+        _CRATES.update(x0=x0, vmax=vmax)
     return _CRATES
 
 
@@ -135,12 +138,13 @@ def test_dam_break_water_pushes_the_crates():
 
 
 @pytest.mark.xfail(strict=True, reason="explicit coupling of the light crates is unstable: fastest particle 21 m/s "
-                                       "at frame 24 (docs/sph.md, issue 6)")
+                                       "at frame 33, 1.5e7 m/s at 34 (docs/sph.md, issue 6)")
 def test_dam_break_with_crates_stays_bounded():
-    """No particle faster than twice the front speed scale 2 sqrt(g H) = 4.9 m/s. KNOWN FAILURE: with the
-    explicit (lagged) coupling the crates spin at up to ~50 rad/s and at frame 23-24 the fastest particle reaches
-    18-21 m/s (substeps 23-39); with the old HashGrid summation order it stayed at 6.2 m/s for 25 frames but blew up
-    later, and crates of 2500 kg/m^3 were thrown 14 m with particles at 1,376 m/s: fluid squeezed between a falling
+    """No particle faster than twice the front speed scale 2 sqrt(g H) = 4.9 m/s over 40 frames. KNOWN FAILURE:
+    with the explicit (lagged) coupling the crates spin at up to ~50 rad/s; the fastest particle is at 6.2 m/s by
+    frame 18 and blows up at frame 33-34 (21 m/s, then 1.5e7 m/s). Where it blows up is chaotic: at frame 23-24
+    before the float32 fix of the velocity update changed its rounding, later with the old HashGrid summation
+    order; crates of 2500 kg/m^3 were thrown 14 m with particles at 1,376 m/s: fluid squeezed between a falling
     crate and the floor pushes back one frame late."""
     assert _crate_run()["vmax"] < 2.0 * 2.0 * np.sqrt(9.81 * 0.6)
 
