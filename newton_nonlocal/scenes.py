@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
+import warnings
 from importlib import resources
 
 import numpy as np
@@ -14,6 +15,7 @@ import newton
 
 from .authoring import add_elastic_box, add_fluid_box, add_fluid_sphere, pin_particles
 from .materials import ElasticMaterial, FluidMaterial
+from .solvers.sph.solver_nonlocal_sph import SolverNonlocalSPH
 
 __all__ = [
     "Cantilever",
@@ -237,10 +239,6 @@ def run_drop(d: Drop, *, periods: float = 0.0, ms: float = 0.0, frames_per_perio
     Returns ``(rows, period_ratio, solver)``: :meth:`Drop.measure` of every frame (plus ``t`` [s]), the measured
     mode-2 period over the reference (NaN without ``periods``), and the solver. The experimental-effect warning
     of surface tension is silenced here (the tests check it separately)."""
-    import warnings
-
-    from .solvers.sph.solver_nonlocal_sph import SolverNonlocalSPH
-
     m = d.builder.finalize(device)
     config.setdefault("max_substeps", 256)
     with warnings.catch_warnings():

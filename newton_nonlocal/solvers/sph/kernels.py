@@ -1025,9 +1025,7 @@ def surface_curvature(
         dn = wp.dot(d, ni)
         num += w * dn
         den += w * (wp.length_sq(d) - dn * dn)
-    vol = proto.dx
-    for _ in range(proto.dim - 1):
-        vol = vol * proto.dx
+    vol = wp.pow(proto.dx, float(proto.dim))
     # regularised by a hundredth of a flat surface particle's tangential moment (den V / dx^2 is about 0.5 there at
     # h = 2.2 dx, 2D): continuous where the surface neighbours thin out (a hard cut-off switched the curvature of
     # such particles on and off between substeps)
