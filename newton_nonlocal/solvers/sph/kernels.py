@@ -415,6 +415,40 @@ def wall_gradient_sum(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int) 
     return S_s
 
 
+@wp.func
+def pressure_moment(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int, S_b: wp.vec3, M_b: wp.mat33,
+                    a: float, plane_axis: int):
+    """Moment matrix ``M`` of the pairs that carry pressure and the gradient sum ``S_a`` of the virtual air pairs.
+
+    ``M = M_b + M_air`` (fluid pairs summed, ``M_b = sum_j w_ij d d^T / r^2``; air pairs completed as a planar
+    air half-space whose normal is the direction of the missing gradient sum and whose distance reproduces the
+    air coefficient ``a_i``, wall table inverted), regularised by 1e-3 of the prototype moment; solid pairs are
+    not completed (a one-sided gradient beside walls). In 2D the plane axis is decoupled. ``S_a`` is 0 where no
+    air is missing. Shared by the velocity update of both projections."""
+    dimf = float(proto.dim)
+    full = proto.alpha0 / dimf
+    M = M_b + 1.0e-3 * full * wp.identity(3, dtype=float)
+    S_a = wp.vec3(0.0)
+    if a > 1.0e-6 * proto.A0:
+        S_s = wall_gradient_sum(shapes, proto, xi, wi)
+        miss = -(S_b + S_s)
+        ml = wp.length(miss)
+        S_a = miss
+        if ml > 1.0e-6 * proto.A0 * proto.dx and a < proto.table[0][1]:
+            n_a = miss / ml
+            t = air_table(proto.table, a)
+            m_t = (t[0] - t[3]) / wp.max(dimf - 1.0, 1.0)
+            M += (t[3] - m_t) * wp.outer(n_a, n_a) + m_t * wp.identity(3, dtype=float)
+            S_a = t[2] * n_a
+        else:
+            M += (a / proto.A0) * full * wp.identity(3, dtype=float)  # (nearly) isolated particle
+    if plane_axis >= 0:
+        e = wp.vec3(0.0)
+        e[plane_axis] = 1.0
+        M = M - wp.outer(M * e, e) - wp.outer(e, M * e) + (wp.dot(e, M * e) + full) * wp.outer(e, e)
+    return M, S_a
+
+
 @wp.kernel
 def apply_pressure(
     x: wp.array[wp.vec3],
@@ -458,7 +492,6 @@ def apply_pressure(
     si = s[i]
     grad = wp.vec3(0.0)
     S_b = wp.vec3(0.0)
-    A_b = float(0.0)
     M_b = wp.mat33(0.0)
     for k in range(nbr_n[i]):
         j = nbr[i * capacity + k]
@@ -467,41 +500,18 @@ def apply_pressure(
         w = pair_weight(r, proto.h, proto.dim)
         grad += (s[j] - si) * w / (r * r) * d
         S_b += w / (r * r) * d
-        A_b += w / (r * r)
         M_b += (w / (r * r)) * wp.outer(d, d)
     vi = v_star[i]
     ah = alpha_hat[i]
-    wi = world[i]
-    # moment matrix of the pairs that carry pressure: the fluid pairs (summed) plus the virtual air pairs
-    dimf = float(proto.dim)
-    full = proto.alpha0 / dimf
-    S_s = wall_gradient_sum(shapes, proto, xi, wi)
-    M = M_b + 1.0e-3 * full * wp.identity(3, dtype=float)
-    a = a_air[i]
-    if a > 1.0e-6 * proto.A0:
-        # the virtual air pairs as a planar air half-space: its normal is the direction of the missing
-        # gradient sum, its distance reproduces the air coefficient a_i (wall table inverted)
-        miss = -(S_b + S_s)
-        ml = wp.length(miss)
-        S_a = miss
-        if ml > 1.0e-6 * proto.A0 * proto.dx and a < proto.table[0][1]:
-            n_a = miss / ml
-            t = air_table(proto.table, a)
-            m_t = (t[0] - t[3]) / wp.max(dimf - 1.0, 1.0)
-            M += (t[3] - m_t) * wp.outer(n_a, n_a) + m_t * wp.identity(3, dtype=float)
-            S_a = t[2] * n_a
-        else:
-            M += (a / proto.A0) * full * wp.identity(3, dtype=float)  # (nearly) isolated particle
+    M, S_a = pressure_moment(shapes, proto, xi, world[i], S_b, M_b, a_air[i], plane_axis)
+    full = proto.alpha0 / float(proto.dim)
+    if a_air[i] > 1.0e-6 * proto.A0:
         # ghost air pairs carry the mirrored pressure (see AIR_DIRICHLET): sum w (p_air - p_i) n / r = -2 p_i S_a,
         # or with a surface pressure P (p_air = 2 P - p_i): 2 (P - p_i) S_a
         s_air = float(0.0)
         if has_air_pressure != 0:
             s_air = air_pressure[i] * dt * dt
         grad += 2.0 * (s_air - si) * S_a
-    if plane_axis >= 0:
-        e = wp.vec3(0.0)
-        e[plane_axis] = 1.0
-        M = M - wp.outer(M * e, e) - wp.outer(e, M * e) + (wp.dot(e, M * e) + full) * wp.outer(e, e)
     # reconstruct the particle velocity from its pair velocities (moment inverse; see docstring)
     # (inverted in units of the prototype moment: M's determinant over- or underflows float32 below ~0.1 mm spacing)
     v[i] = vi - (ah * b_inv[i] / (dt * full)) * (wp.inverse(M / full) * grad)
