@@ -40,9 +40,9 @@ import newton_nonlocal as nn  # noqa: E402
 from newton_nonlocal.scenes import cantilever, elastica_reference  # noqa: E402
 
 
-def frequency(b: float, beta: float, cfl: float, iterations: int, cells: int = 4) -> dict:
+def frequency(b: float, beta: float, cfl: float, iterations: int, cells: int = 4, device: str = "cpu") -> dict:
     c = cantilever(b=b, gravity=False, deviatoric_fraction=beta, cells_across=cells)
-    m = c.builder.finalize("cpu")
+    m = c.builder.finalize(device)
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(
         solver="cg", iterations=iterations, max_displacement=0.0))
     q0 = m.particle_q.numpy()
@@ -52,7 +52,9 @@ def frequency(b: float, beta: float, cfl: float, iterations: int, cells: int = 4
     T1 = 2.0 * math.pi / c.omega1
     t, prev, cross = 0.0, 0.0, []
     t0 = time.perf_counter()
+    steps = 0
     while t < 3.0 * T1 and len(cross) < 2:
+        steps += 1
         s.step(st, s1, None, None, dt)
         st, s1 = s1, st
         t += dt
@@ -62,13 +64,13 @@ def frequency(b: float, beta: float, cfl: float, iterations: int, cells: int = 4
         prev = z
     wall = time.perf_counter() - t0
     ratio = T1 / (2.0 * (cross[1] - cross[0])) if len(cross) == 2 else float("nan")
-    return {"case": "frequency", "b": b, "cells_across": cells, "deviatoric_fraction": beta, "cfl": cfl,
+    return {"case": "frequency", "b": b, "cells_across": cells, "particles": m.particle_count, "steps": steps, "deviatoric_fraction": beta, "cfl": cfl,
             "iterations": iterations, "f_over_f1": ratio, "wall_s": wall}
 
 
-def static(b: float, beta: float, periods: float, iterations: int, cells: int = 4) -> dict:
+def static(b: float, beta: float, periods: float, iterations: int, cells: int = 4, device: str = "cpu") -> dict:
     c = cantilever(b=b, deviatoric_fraction=beta, cells_across=cells)
-    m = c.builder.finalize("cpu")
+    m = c.builder.finalize(device)
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(
         solver="cg", iterations=iterations, drag=2.0 * c.omega1, max_displacement=0.0))
     st, s1 = m.state(), m.state()
@@ -82,7 +84,7 @@ def static(b: float, beta: float, periods: float, iterations: int, cells: int = 
         if k % max(n // 10, 1) == 0 or k == n - 1:
             hist.append(c.tip_deflection(st.particle_q.numpy())[0])
     ref = elastica_reference("self_weight").get(b, (float("nan"),))[0]
-    return {"case": "static", "b": b, "cells_across": cells, "deviatoric_fraction": beta, "cfl": 1.0,
+    return {"case": "static", "b": b, "cells_across": cells, "particles": m.particle_count, "steps": n, "deviatoric_fraction": beta, "cfl": 1.0,
             "iterations": iterations,
             "periods": periods, "v_over_L": hist[-1],
             "elastica": ref, "v_over_L_history": hist, "still_growing": bool(hist[-1] > hist[-2] * 1.005),
@@ -98,32 +100,40 @@ def main():
     ap.add_argument("--static", action="store_true")
     ap.add_argument("--periods", type=float, default=2.5)
     ap.add_argument("--out", default="out/benchmarks")
-    ap.add_argument("--cells", type=int, default=4, help="particles across the section (4: 1,328 particles)")
+    ap.add_argument("--cells", type=int, nargs="+", default=[4],
+                    help="particles across the section, one run each (4: 1,328 particles; 8: 10,432; 12: 34,992)")
+    ap.add_argument("--device", default="cpu", help="Warp device (cuda:0 for the resolution study)")
+    ap.add_argument("--name", default="pd_cantilever", help="output file stem")
     ap.add_argument("--docs", action="store_true")
     a = ap.parse_args()
     wp.config.log_level = wp.LOG_WARNING
     rows = []
-    for beta in a.betas:
-        r = frequency(a.b, beta, a.cfl, a.iterations, a.cells)
-        print(f"frequency beta={beta:.3f}: f/f1 = {r['f_over_f1']:.4f} ({r['wall_s']:.0f} s)", flush=True)
-        rows.append(r)
-        if a.static:
-            r = static(a.b, beta, a.periods, a.iterations, a.cells)
-            print(f"static beta={beta:.3f}: v/L = {r['v_over_L']:.4f} (elastica {r['elastica']:.4f}), "
-                  f"still growing: {r['still_growing']} ({r['wall_s']:.0f} s)", flush=True)
-            rows.append(r)
-    print_table(rows, [("case", "case", "s"), ("deviatoric_fraction", "beta", ".3f"),
-                       ("f_over_f1", "f/f1", ".4f"), ("v_over_L", "v/L", ".4f"), ("wall_s", "wall s", ".0f")])
     out = Path(a.out)
-    write_json(out / "pd_cantilever.json", {"machine": machine_info(), "rows": rows})
-    cols = ["case", "b", "cells_across", "deviatoric_fraction", "cfl", "iterations", "f_over_f1", "periods",
-            "v_over_L", "elastica",
-            "still_growing", "wall_s"]
-    write_csv(out / "pd_cantilever.csv", rows, cols)
+    cols = ["case", "b", "cells_across", "particles", "steps", "deviatoric_fraction", "cfl", "iterations", "f_over_f1",
+            "periods", "v_over_L", "elastica", "still_growing", "wall_s"]
+
+    def save():  # after every run, so that a run cut off by a time limit keeps what it measured
+        write_json(out / f"{a.name}.json", {"machine": machine_info(), "device": a.device, "rows": rows})
+        write_csv(out / f"{a.name}.csv", rows, cols)
+
+    for cells in a.cells:
+        for beta in a.betas:
+            r = frequency(a.b, beta, a.cfl, a.iterations, cells, a.device)
+            print(f"cells={cells} frequency beta={beta:.3f}: f/f1 = {r['f_over_f1']:.4f} ({r['wall_s']:.0f} s)",
+                  flush=True)
+            rows.append(r)
+            save()
+            if a.static:
+                r = static(a.b, beta, a.periods, a.iterations, cells, a.device)
+                print(f"cells={cells} static beta={beta:.3f}: v/L = {r['v_over_L']:.4f} (elastica "
+                      f"{r['elastica']:.4f}), still growing: {r['still_growing']} ({r['wall_s']:.0f} s)", flush=True)
+                rows.append(r)
+                save()
+    print_table(rows, [("case", "case", "s"), ("cells_across", "cells", "d"), ("deviatoric_fraction", "beta", ".3f"),
+                       ("f_over_f1", "f/f1", ".4f"), ("v_over_L", "v/L", ".4f"), ("wall_s", "wall s", ".0f")])
     if a.docs:
         (REPO_ROOT / "docs" / "data").mkdir(parents=True, exist_ok=True)
-        shutil.copy(out / "pd_cantilever.csv", REPO_ROOT / "docs" / "data" / "pd_cantilever.csv")
-
+        shutil.copy(out / f"{a.name}.csv", REPO_ROOT / "docs" / "data" / f"{a.name}.csv")
 
 if __name__ == "__main__":
     main()
