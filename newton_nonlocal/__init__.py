@@ -19,7 +19,7 @@ from .authoring import (
     attach_particles,
     pin_particles,
 )
-from .materials import CLOTH, RUBBER, WATER, ElasticMaterial, FluidMaterial, PlasticMaterial
+from .materials import CLOTH, RUBBER, SAND, WATER, ElasticMaterial, FluidMaterial, GranularMaterial, PlasticMaterial
 from .solvers import EmbeddedMesh, SolverNonlocalSPH, SolverProjectivePeridynamics
 
 __version__ = "0.1.0"
@@ -27,10 +27,12 @@ __version__ = "0.1.0"
 __all__ = [
     "CLOTH",
     "RUBBER",
+    "SAND",
     "WATER",
     "ElasticMaterial",
     "EmbeddedMesh",
     "FluidMaterial",
+    "GranularMaterial",
     "PlasticMaterial",
     "SolverNonlocalSPH",
     "SolverProjectivePeridynamics",

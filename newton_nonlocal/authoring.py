@@ -16,7 +16,7 @@ import numpy as np
 import warp as wp
 
 from .core.kernels import quat_to_matrix_np
-from .materials import FluidMaterial
+from .materials import FluidMaterial, GranularMaterial
 from .solvers.peridynamics.solver_projective_peridynamics import SolverProjectivePeridynamics
 from .solvers.sph.solver_nonlocal_sph import NAMESPACE, SolverNonlocalSPH
 
@@ -343,6 +343,7 @@ def elastic_material_row(builder, material) -> int:
             f"{PD}:material_friction_angle": float(getattr(material, "friction_angle", -1.0)),
             f"{PD}:material_cohesion": float(getattr(material, "cohesion", 0.0)),
             f"{PD}:material_dp_match": 1 if getattr(material, "match", "compression") == "plane_strain" else 0,
+            f"{PD}:material_granular": 1 if isinstance(material, GranularMaterial) else 0,
         })
         rows[key] = int(r[f"{PD}:material_youngs_modulus"])
     return rows[key]

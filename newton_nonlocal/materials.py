@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-__all__ = ["CLOTH", "RUBBER", "WATER", "ElasticMaterial", "FluidMaterial"]
+__all__ = ["CLOTH", "RUBBER", "SAND", "WATER", "ElasticMaterial", "FluidMaterial", "GranularMaterial", "PlasticMaterial"]
 
 
 def _check(owner: str, name: str, value, *, positive: bool = False, non_negative: bool = False, unit: str = ""):
@@ -223,6 +223,44 @@ class PlasticMaterial(ElasticMaterial):
     def drucker_prager(self) -> tuple[float, float]:
         """``(A [Pa], B [-])`` of the yield condition ``sqrt(J2) + B I1 <= A`` (see the class docstring)."""
         return drucker_prager_constants(self.friction_angle, self.cohesion, self.match)
+
+
+@dataclass(frozen=True)
+class GranularMaterial(PlasticMaterial):
+    """Dry (or cohesive) granular material: sand, gravel, soil that flows, for
+    :class:`~newton_nonlocal.solvers.SolverProjectivePeridynamics` (effects ``plasticity`` and ``granular``).
+
+    A :class:`PlasticMaterial` whose particles renew their neighbourhood every substep (thesis eq. 127): bonds
+    are the granular particles within the horizon *now*, their reference is the current bond with the particle's
+    carried elastic strain taken out (``F_p = F_e^-1``), and the elastic strain is kept on the Drucker-Prager cone.
+    Grains that separate lose their bonds (no tension across a gap, the cone's apex), grains that meet are bonded
+    at their contact distance; a pile can therefore flow, spread and come to rest at its angle of repose.
+    Cohesionless by default (``cohesion = 0``: no tension at all). The thesis' density-dependent stiffness and
+    saturation (eq. 128-130) and its dry-sand freezing (eq. 131) are not implemented.
+
+    Defaults: dry sand, bulk density 1600 kg/m^3, E = 3.5e5 Pa and nu = 0.3 (the numerical stiffness of Klar et
+    al. 2016's sand; a stiffer grain skeleton needs more iterations), friction angle 30 deg, Coulomb friction 0.6
+    against solids.
+    """
+
+    youngs_modulus: float = 3.5e5
+    poisson_ratio: float = 0.3
+    density: float = 1600.0
+    friction: float = 0.6
+    friction_angle: float = 30.0
+    cohesion: float = 0.0
+    name: str = "sand"
+
+    def __post_init__(self):
+        super().__post_init__()
+        owner = f"GranularMaterial({self.name!r})"
+        if self.critical_stretch != 0.0:
+            raise ValueError(f"{owner}.critical_stretch = {self.critical_stretch}: granular bonds are renewed every "
+                             "substep, fracture does not apply (leave it 0)")
+
+
+SAND = GranularMaterial(name="sand")
+"""Dry sand (friction angle 30 deg, no cohesion)."""
 
 
 def drucker_prager_constants(friction_angle: float, cohesion: float, match: str = "compression") -> tuple[float, float]:

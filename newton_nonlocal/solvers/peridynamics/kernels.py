@@ -1238,3 +1238,151 @@ def bond_damage(bond_start: wp.array[wp.int32], bond_j: wp.array[wp.int32], dama
         if bond_j[b] == i:
             broken += 1
     damage[i] = float(broken) / float(wp.max(n, 1))
+
+
+# ----------------------------------------------------------------------------- granular flow (neighbour renewal)
+GRAIN_DIAMETER = wp.constant(0.9)
+"""A new granular bond never gets a reference shorter than this many spacings (:func:`granular_renew_bonds`): the
+grain size. Grains that meet closer are pushed apart to it; a lattice's nearest neighbours (1 spacing) are not."""
+
+
+@wp.kernel
+def granular_state(
+    x: wp.array[wp.vec3],
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    vol: wp.array[float],
+    kinv: wp.array[wp.mat33],
+    granular: wp.array[wp.int32],
+    floor: float,
+    fp: wp.array[wp.mat33],
+    fe: wp.array[wp.mat33],
+):
+    """Before the bonds of a granular particle are renewed: its elastic deformation ``F_e = F F_p^-1`` at the
+    current positions, with the stretches clamped to [floor, 1 / floor] (the reference of new bonds goes through
+    its inverse, thesis eq. 127); identity for a grain without bonds."""
+    i = wp.tid()
+    if granular[i] == 0:
+        return
+    xi0 = x[i]
+    A = wp.mat33(0.0)
+    nb = int(0)
+    for b in range(bond_start[i], bond_start[i + 1]):
+        j = bond_j[b]
+        if j == i:
+            continue
+        A += vol[j] * wp.outer(x[j] - xi0, bond_xi[b])
+        nb += 1
+    if nb == 0:
+        fe[i] = wp.identity(n=3, dtype=float)
+        return
+    U, s, V = rotation_svd(A * kinv[i] * wp.inverse(fp[i]))
+    s = wp.vec3(wp.clamp(s[0], floor, 1.0 / floor), wp.clamp(s[1], floor, 1.0 / floor),
+                wp.clamp(s[2], floor, 1.0 / floor))
+    fe[i] = U * wp.diag(s) * wp.transpose(V)
+
+
+@wp.kernel
+def granular_renew_bonds(
+    head: wp.array[wp.int32],
+    nxt: wp.array[wp.int32],
+    mask: int,
+    inv_cell: float,
+    x: wp.array[wp.vec3],
+    granular: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    horizon: wp.array[float],
+    spacing: wp.array[float],
+    vol: wp.array[float],
+    regularization: float,
+    fe: wp.array[wp.mat33],
+    fp: wp.array[wp.mat33],
+    bond_start: wp.array[wp.int32],
+    # outputs
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    kinv: wp.array[wp.mat33],
+    overflow: wp.array[wp.int32],
+):
+    """Neighbour renewal of a granular particle ``i`` in its own slot range (thesis eq. 127):
+
+    - a bond whose particles are now farther apart than ``max(delta_i, delta_j)`` is dropped (grains that
+      separate carry no tension); the others keep their reference (the non-affine elastic state stays; renewing
+      every bond from the current positions instead made sand in a box creep, and a pile flow like a fluid);
+    - a granular particle ``j`` now within the horizon and not yet bonded becomes a bond with the reference
+      ``xi = (F_i^-1 + F_j^-1) (x_j - x_i) / 2``, ``F = F_e F_p`` (the current bond mapped back through both ends'
+      deformation, so that its targets ``F_p xi`` are the bond with the elastic strain taken out), at least
+      ``GRAIN_DIAMETER`` spacings long;
+    - unused slots point to ``i`` (like broken bonds); ``K_i^-1`` is rebuilt.
+
+    Both views of a bond take the same decisions from the same data, so bonds stay symmetric (the global matrix
+    too) unless a particle's slots overflow (``overflow[0]``: the largest count that did not fit)."""
+    i = wp.tid()
+    if granular[i] == 0:
+        return
+    xi0 = x[i]
+    wi = world[i]
+    b0 = bond_start[i]
+    cap = bond_start[i + 1] - b0
+    Fi_inv = wp.inverse(fp[i]) * wp.inverse(fe[i])
+    # 1) keep or drop the existing bonds, compacting the slots
+    n = int(0)
+    for k in range(cap):
+        j = bond_j[b0 + k]
+        if j == i:
+            continue
+        hz = wp.max(horizon[i], horizon[j])
+        if wp.length_sq(x[j] - xi0) <= hz * hz:
+            bond_j[b0 + n] = j
+            bond_xi[b0 + n] = bond_xi[b0 + k]
+            n += 1
+    kept = n
+    # 2) new neighbours
+    ci = cell_of(xi0, inv_cell)
+    lost = int(0)
+    for dz in range(-1, 2):
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                c = wp.vec3i(ci[0] + dx, ci[1] + dy, ci[2] + dz)
+                j = head[cell_bucket(c, wi, mask)]
+                while j >= 0:
+                    if j != i and granular[j] != 0 and world[j] == wi:
+                        xj = x[j]
+                        cj = cell_of(xj, inv_cell)
+                        d = xj - xi0
+                        hz = wp.max(horizon[i], horizon[j])
+                        if cj[0] == c[0] and cj[1] == c[1] and cj[2] == c[2] and wp.length_sq(d) <= hz * hz:
+                            known = int(0)
+                            for k in range(kept):
+                                if bond_j[b0 + k] == j:
+                                    known = 1
+                            if known == 0:
+                                if n < cap:
+                                    Fj_inv = wp.inverse(fp[j]) * wp.inverse(fe[j])
+                                    d0 = 0.5 * ((Fi_inv + Fj_inv) * d)
+                                    l0 = wp.length(d0)
+                                    dmin = GRAIN_DIAMETER * wp.max(spacing[i], spacing[j])
+                                    if l0 < dmin:
+                                        d0 = d0 * (dmin / wp.max(l0, 1.0e-9 * dmin))
+                                    bond_j[b0 + n] = j
+                                    bond_xi[b0 + n] = d0
+                                    n += 1
+                                else:
+                                    lost += 1
+                    j = nxt[j]
+    for k in range(n, cap):
+        bond_j[b0 + k] = i
+        bond_xi[b0 + k] = wp.vec3(0.0)
+    if lost > 0:
+        wp.atomic_max(overflow, 0, n + lost)
+    K = wp.mat33(0.0)
+    for k in range(n):
+        xi = bond_xi[b0 + k]
+        K += vol[bond_j[b0 + k]] * wp.outer(xi, xi)
+    tr = K[0, 0] + K[1, 1] + K[2, 2]
+    if tr > 0.0:
+        K += (regularization * tr) * wp.identity(n=3, dtype=float)
+        kinv[i] = wp.inverse(K / tr) / tr
+    else:
+        kinv[i] = wp.mat33(0.0)

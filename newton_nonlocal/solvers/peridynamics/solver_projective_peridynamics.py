@@ -240,6 +240,44 @@ class _Plasticity(Effect):
         pass  # runs inside the elasticity iterations (project); F_p and the yield constants belong to the solver
 
 
+class _Granular(Effect):
+    """Neighbour renewal of granular particles at the start of every substep (thesis eq. 127): their elastic
+    deformation is carried over (on the Drucker-Prager cone), their bonds are rebuilt from the current positions
+    in fixed per-particle slots (``Config.granular_bonds``), with the current bonds as the new reference. On when
+    some material is a :class:`~newton_nonlocal.GranularMaterial`; works with the ``plasticity`` effect."""
+
+    name = "granular"
+
+    def __init__(self, solver, mask: np.ndarray, spacing: np.ndarray):
+        super().__init__(solver)
+        n, dev = solver._n, solver.device
+        self.granular = wp.array(mask.astype(np.int32), dtype=wp.int32, device=dev)
+        horizon = solver.config.horizon_ratio * spacing
+        self.horizon = wp.array(horizon.astype(np.float32), dtype=float, device=dev)
+        self.spacing = wp.array(spacing.astype(np.float32), dtype=float, device=dev)
+        self.fe = wp.zeros(n, dtype=wp.mat33, device=dev)
+        self.grid = CellGrid(n, dev)
+        self.inv_cell = 1.0 / float(np.max(horizon[mask]))
+        self.overflow = wp.zeros(1, dtype=wp.int32, device=dev)
+
+    def renew(self, x: wp.array):
+        s = self.solver
+        dev = s.device
+        self.launch(kernels.granular_state, dim=s._n,
+                    inputs=[x, s._bond_start, s._bond_j, s._bond_xi, s._vol, s._kinv, self.granular,
+                            float(kernels.PLASTIC_STRETCH_MIN), s._fp],
+                    outputs=[self.fe], device=dev)
+        self.grid.build(x, self.granular, s._world, self.inv_cell, launch=s.pipeline.launcher(self.name))
+        self.launch(kernels.granular_renew_bonds, dim=s._n,
+                    inputs=[self.grid.head, self.grid.next, self.grid.mask, self.inv_cell, x, self.granular, s._world,
+                            self.horizon, self.spacing, s._vol, s.config.regularization, self.fe, s._fp,
+                            s._bond_start],
+                    outputs=[s._bond_j, s._bond_xi, s._kinv, self.overflow], device=dev)
+
+    def apply(self, ctx):
+        self.renew(ctx.x)
+
+
 def build_bond_lists(rest: wp.array, world: wp.array, body: wp.array, active: wp.array, horizon: np.ndarray, device):
     """Bonds within ``max(delta_i, delta_j)`` [m] of the same world and body, on ``device``: returns the per-particle
     counts (NumPy) and ``fill(start, total) -> wp.array`` of neighbour ids (CSR order). Shared by the solver and
@@ -383,6 +421,10 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         """Mass-proportional velocity damping [1/s] (0: off). It damps rigid motion too; meant for quasi-static
         relaxation (e.g. ``2 omega_1`` critically damps the first mode), not for physical damping (use the
         material's ``damping``)."""
+        granular_bonds: int = 48
+        """Bond slots per granular particle (:class:`~newton_nonlocal.GranularMaterial`, renewed every substep; 32
+        bonds at rest at the default horizon); neighbours beyond it are dropped and reported
+        (``stats()["granular_overflow"]``)."""
         regularization: float = 1.0e-4
         """Tikhonov regulariser of the shape matrix K (relative to its trace); needed by shells and rods."""
 
@@ -402,6 +444,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                 bad("max_displacement", "must be >= 0 spacings")
             if not (isinstance(self.max_substeps, int) and self.max_substeps >= self.substeps):
                 bad("max_substeps", "must be an integer >= substeps")
+            if not (isinstance(self.granular_bonds, int) and self.granular_bonds >= 8):
+                bad("granular_bonds", "must be an integer >= 8")
             if not (1.0 < self.horizon_ratio <= 4.0):
                 bad("horizon_ratio", "must be in (1, 4] spacings")
             if not (0.0 < self.chebyshev_rho < 1.0):
@@ -434,7 +478,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
           ``material_density`` [kg/m^3], ``material_damping`` [s], ``material_deviatoric_fraction`` [-],
           ``material_friction`` [-], ``material_friction_angle`` [deg] and ``material_cohesion`` [Pa] (Drucker-Prager
           plasticity; a negative friction angle, the default, marks an elastic row), ``material_dp_match`` (0 compression
-          meridian, 1 plane strain), ``material_critical_stretch`` [-] (fracture; 0 = unbreakable);
+          meridian, 1 plane strain), ``material_critical_stretch`` [-] (fracture; 0 = unbreakable), ``material_granular``
+          (1: a :class:`~newton_nonlocal.GranularMaterial` row, its particles renew their bonds every substep);
         - frequency ``pd:body``: ``body_kind`` (3 solid, 2 shell, 1 rod), ``body_spacing`` [m], ``body_horizon``
           (horizon in spacings its bonds were authored with, 0 = the solver builds them);
         - frequency ``pd:bond``: ``bond_a``, ``bond_b`` (particle indices of an unordered bond, offset by
@@ -457,6 +502,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         builder.add_custom_attribute(CA(name="material_friction_angle", frequency=f"{NAMESPACE}:material",
                                         dtype=wp.float32, namespace=NAMESPACE, default=-1.0))
         builder.add_custom_attribute(CA(name="material_dp_match", frequency=f"{NAMESPACE}:material",
+                                        dtype=wp.int32, namespace=NAMESPACE, default=0))
+        builder.add_custom_attribute(CA(name="material_granular", frequency=f"{NAMESPACE}:material",
                                         dtype=wp.int32, namespace=NAMESPACE, default=0))
         builder.add_custom_attribute(CA(name="body_kind", frequency=f"{NAMESPACE}:body", dtype=wp.int32,
                                         namespace=NAMESPACE))
@@ -527,6 +574,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         cohesion = ns.material_cohesion.numpy() if hasattr(ns, "material_cohesion") else np.zeros(len(E))
         crit = ns.material_critical_stretch.numpy() if hasattr(ns, "material_critical_stretch") else np.zeros(len(E))
         dp_match = ns.material_dp_match.numpy() if hasattr(ns, "material_dp_match") else np.zeros(len(E), np.int32)
+        gran_rows = (ns.material_granular.numpy() if hasattr(ns, "material_granular")
+                     else np.zeros(len(E), np.int32))
         kinds = ns.body_kind.numpy()
         spacings = ns.body_spacing.numpy()
         horizons = ns.body_horizon.numpy() if hasattr(ns, "body_horizon") else np.zeros(len(kinds))
@@ -635,9 +684,16 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         else:
             self._fp = wp.zeros(1, dtype=wp.mat33, device=dev)  # never read (plastic = 0)
 
+        # granular particles (GranularMaterial rows) renew their bonds every substep in fixed slots
+        gmask = pd & (gran_rows[mat_p] == 1)
+        self._granular = bool(np.any(gmask))
+
         # bonds: authored in the model (pd:bond rows, add_bonds) or built here on the device
         self.rest_q = wp.clone(model.particle_q)
         authored = self._authored_bonds(ns, pd, body, n)
+        if authored is not None and self._granular:
+            raise ValueError("SolverProjectivePeridynamics: granular bodies build their own bonds (renewed every "
+                             "substep); remove the pd:bond rows (add_bonds) of the scene or use an ElasticMaterial")
         if authored is not None:
             start, bj = authored
             cnt = np.diff(start)
@@ -651,10 +707,23 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                 f"of body row {int(body[lonely[0]])} at {q[lonely[0]]}); every particle needs a neighbour of its own "
                 f"body within horizon_ratio ({ratio}) x spacing")
         if authored is None:
+            slots = cnt
+            if self._granular:
+                cap = cfg.granular_bonds
+                if int(np.max(cnt[gmask])) > cap:
+                    raise ValueError(
+                        f"SolverProjectivePeridynamics: a granular particle has {int(np.max(cnt[gmask]))} neighbours at "
+                        f"rest, more than Config.granular_bonds = {cap}; raise granular_bonds or lower horizon_ratio")
+                slots = np.where(gmask, cap, cnt)
             start = np.zeros(n + 1, np.int32)
-            start[1:] = np.cumsum(cnt)
+            start[1:] = np.cumsum(slots)
             self._bond_start = wp.array(start, dtype=wp.int32, device=dev)
             self._bond_j = fill(self._bond_start, int(start[-1]))
+            if self._granular:  # the unused granular slots point to their own particle (like broken bonds)
+                bj = self._bond_j.numpy()
+                for i in np.where(gmask & (cnt < slots))[0]:
+                    bj[start[i] + cnt[i]:start[i + 1]] = i
+                self._bond_j = wp.array(bj, dtype=wp.int32, device=dev)
         else:
             self._bond_start = wp.array(start, dtype=wp.int32, device=dev)
             self._bond_j = wp.array(bj if len(bj) else np.zeros(1, np.int32), dtype=wp.int32, device=dev)
@@ -687,6 +756,15 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self._last_h = None
 
         self.pipeline = Pipeline()
+        if self._granular:
+            warnings.warn(
+                "SolverProjectivePeridynamics: GranularMaterial is experimental: neighbour renewal works (grains "
+                "separate and re-bond, sand at rest in a box stays at rest, a tall column collapses), but piles do "
+                "not yet come to rest at their angle of repose (validation card 15 fails: squat cohesionless columns "
+                "stand) and plastic flow depends strongly on the iteration count (docs/peridynamics.md, 'Granular')",
+                stacklevel=2)
+            gr = self.pipeline.add(_Granular(self, gmask, pspacing))
+            gr.renew(self.rest_q)  # fill the granular slots (padding) from the rest state
         self.pipeline.add(_Predict(self))
         self.pipeline.add(_Elasticity(self))
         if self._plastic:
@@ -704,6 +782,10 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self.pipeline.add(_Finalize(self))
         sc = np.where(pd, crit[np.where(pd, material, 0)], 0.0)
         self._fracture = bool(np.any(sc > 0.0))
+        if self._fracture and self._granular:
+            raise ValueError("SolverProjectivePeridynamics: fracture (a material with critical_stretch > 0) and a "
+                             "GranularMaterial cannot share a solver yet (fracture rebuilds every shape matrix from "
+                             "the rest state); simulate them with two solvers")
         if self._fracture:
             self._critical_stretch = wp.array(sc.astype(np.float32), dtype=float, device=dev)
             self.pipeline.add(_Fracture(self))
@@ -795,10 +877,13 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         in spacings), ``inverted`` (particle-iterations that met a reflected neighbourhood and were recovered),
         ``nan`` (non-finite positions met), ``contacts`` (body-body contact pairs), ``substeps``, ``plastic``
         (particle-iterations that yielded; 0 without plastic materials), ``broken`` (bond directions broken in
-        the last step; fracture).
+        the last step; fracture), ``granular_overflow`` (granular particles only: the largest neighbour count that
+        did not fit ``Config.granular_bonds`` since the solver was made, 0 if none).
         """
         st = self._stats.numpy()
+        gr = self.pipeline.get("granular")
         return {
+            "granular_overflow": int(gr.overflow.numpy()[0]) if gr is not None else 0,
             "iterations": int(st[kernels.ST_ITER]),
             "last_update": float(st[kernels.ST_UPDATE]) / self.spacing_min,
             "inverted": int(st[kernels.ST_INVERTED]),
