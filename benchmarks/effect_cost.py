@@ -75,10 +75,14 @@ def run(variant: str, frames: int, device: str) -> dict:
             "launches_per_frame": launches}
 
 
-def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False, fracture: bool = False) -> dict:
+def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False, fracture: bool = False,
+           granular: bool = False, single: bool = False) -> dict:
     """SolverProjectivePeridynamics: two rubber blocks dropped on each other (two bodies in one world, so
     ``self_contact`` runs unless switched off). ``plastic``: the same rubber as a PlasticMaterial whose cohesion
-    (1 GPa) is never reached, so the flow is the elastic one and the difference is the plasticity effect's cost."""
+    (1 GPa) is never reached, so the flow is the elastic one and the difference is the plasticity effect's cost.
+    ``granular``: the same never-yielding rubber as a GranularMaterial (its bonds renewed every substep); with
+    ``single`` (the lower block alone, resting on the ground: nothing meets, so the flow is the plastic one) the
+    difference to the plastic single block is the granular effect's cost."""
     from dataclasses import asdict
 
     import newton
@@ -90,9 +94,13 @@ def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False
         mat = nn.ElasticMaterial(**{**asdict(nn.RUBBER), "name": "rubber_breakable", "critical_stretch": 9.0})
     if plastic:
         mat = nn.PlasticMaterial(**{**asdict(nn.RUBBER), "name": "rubber_plastic"}, friction_angle=30.0, cohesion=1e9)
+    if granular:
+        mat = nn.GranularMaterial(**{**asdict(nn.RUBBER), "name": "rubber_granular"}, friction_angle=30.0,
+                                  cohesion=1e9)
     b = newton.ModelBuilder()
     nn.add_elastic_box(b, lower=(0.0, 0.0, 0.0), upper=(0.2, 0.2, 0.1), spacing=0.01, material=mat)
-    nn.add_elastic_box(b, lower=(0.05, 0.05, 0.12), upper=(0.15, 0.15, 0.22), spacing=0.01, material=mat)
+    if not single:
+        nn.add_elastic_box(b, lower=(0.05, 0.05, 0.12), upper=(0.15, 0.15, 0.22), spacing=0.01, material=mat)
     b.add_ground_plane()
     m = b.finalize(device)
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver="cg", iterations=10,
@@ -108,8 +116,9 @@ def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False
         sub += s.stats().get("substeps", 1)
     wp.synchronize()
     wall = time.perf_counter() - t0
-    return {"variant": "pd two blocks" + ("" if self_collision else ", self_collision=False")
-            + (", plastic (never yields)" if plastic else "") + (", fracture (never breaks)" if fracture else ""),
+    return {"variant": ("pd one block" if single else "pd two blocks") + ("" if self_collision else ", self_collision=False")
+            + (", plastic (never yields)" if plastic else "") + (", fracture (never breaks)" if fracture else "")
+            + (", granular (renewal, never yields)" if granular else ""),
             "effects": " ".join(s.active_effects), "frames": frames, "wall_ms_per_frame": 1e3 * wall / frames,
             "substeps_per_frame": sub / frames, "cg_iterations_per_frame": float("nan"),
             "ms_per_substep": 1e3 * wall / max(sub, 1), "particles": m.particle_count}
@@ -130,11 +139,15 @@ def main(argv=None) -> int:
     for r in rows:
         r["extra_ms_per_substep"] = r["ms_per_substep"] - bare
     pd_rows = [run_pd(False, a.frames, a.device), run_pd(True, a.frames, a.device),
-               run_pd(True, a.frames, a.device, plastic=True), run_pd(True, a.frames, a.device, fracture=True)]
+               run_pd(True, a.frames, a.device, plastic=True), run_pd(True, a.frames, a.device, fracture=True),
+               run_pd(True, a.frames, a.device, plastic=True, single=True),
+               run_pd(True, a.frames, a.device, granular=True, single=True)]
     pd_rows[0]["extra_ms_per_substep"] = 0.0
     pd_rows[1]["extra_ms_per_substep"] = pd_rows[1]["ms_per_substep"] - pd_rows[0]["ms_per_substep"]
     pd_rows[2]["extra_ms_per_substep"] = pd_rows[2]["ms_per_substep"] - pd_rows[1]["ms_per_substep"]
     pd_rows[3]["extra_ms_per_substep"] = pd_rows[3]["ms_per_substep"] - pd_rows[1]["ms_per_substep"]
+    pd_rows[4]["extra_ms_per_substep"] = 0.0
+    pd_rows[5]["extra_ms_per_substep"] = pd_rows[5]["ms_per_substep"] - pd_rows[4]["ms_per_substep"]
     print_table(rows, [("variant", "variant", "s"), ("effects", "effects", "s"),
                        ("wall_ms_per_frame", "ms/frame", ".1f"), ("substeps_per_frame", "substeps", ".1f"),
                        ("cg_iterations_per_frame", "CG it", ".0f"), ("ms_per_substep", "ms/substep", ".2f"),

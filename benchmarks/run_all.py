@@ -15,6 +15,8 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
 4b. ``pd_plastic_cost.py``: the Drucker-Prager column's collapse against iterations, substeps and spacing;
 4c. ``surface_tension.py``: card 6 drops, Laplace and period errors against spacing, ``capillary_cfl`` and
     ``surface_damping`` (``docs/data/surface_tension_cpu.csv``, ``docs/img/surface_tension_cpu.png``);
+4d. ``granular_cost.py``: the (experimental) granular column's collapse against solver, iterations and substeps
+    (``docs/data/granular_cost.csv``, ``docs/img/granular_cost.png``);
 5. ``peers_side_by_side.py --case A``: SPlisHSPlasH DFSPH at the same set-up (skipped, and said so, when
    ``pysplishsplash`` is not installed).
 
@@ -75,6 +77,10 @@ def run_studies(out: Path) -> list[str]:
     shutil.copy(out / "surface_tension.csv", DATA / "surface_tension_cpu.csv")
     shutil.copy(out / "surface_tension.png", IMG / "surface_tension_cpu.png")
     log.append(f"surface_tension.py: {w:.0f} s")
+    w = _run("granular_cost.py", [], out)
+    shutil.copy(out / "granular_cost.csv", DATA / "granular_cost.csv")
+    shutil.copy(out / "granular_cost.png", IMG / "granular_cost.png")
+    log.append(f"granular_cost.py: {w:.0f} s")
     if importlib.util.find_spec("pysplishsplash") is not None:
         w = _run("peers_side_by_side.py", ["--case", "A"], out)
         log.append(f"peers_side_by_side.py --case A: {w:.0f} s")
@@ -201,6 +207,19 @@ def compose(log: list[str]) -> Path:
             lines.append(f"| {r['dim']}D, R = {r['cells']} dx, {r['knob']} | {r['particles']} | "
                          f"{100 * float(r['laplace_error']):.1f} % | {pe} | {r['burst']} | "
                          f"{float(r['wall_s_per_sim_s']):.0f} s | {'**P**' if flags.get(id(r)) else ''} |")
+    if (DATA / "granular_cost.csv").exists():
+        rows = _rows(DATA / "granular_cost.csv")
+        pts = [(f"{r['solver']} {r['iterations']} x {r['substeps']}", 100.0 * float(r["error"]),
+                float(r["wall_s_per_sim_s"])) for r in rows if float(r["error"]) > 0.0]
+        lines += ["", "## SolverProjectivePeridynamics: granular column collapse (experimental)", "",
+                  "Error: |height after 0.5 s - reference| in % of H0 for a cohesionless column 15 grains tall "
+                  "(`benchmarks/granular_cost.py`), the reference being Jacobi-Chebyshev 160 iterations x 8 "
+                  "substeps; it measures convergence only (card 15 is not met, docs/peridynamics.md). Cost: wall "
+                  "time per simulated second. **P** marks the Pareto front.", "",
+                  "| setting | error | wall / sim s | Pareto |", "|---|---|---|---|"]
+        flags = pareto([(e, c) for _, e, c in pts])
+        for (name, e, c), p in sorted(zip(pts, flags), key=lambda t: t[0][2]):
+            lines.append(f"| {name} | {e:.1f} % | {c:.0f} s | {'**P**' if p else ''} |")
     md = ROOT / "docs" / "accuracy-cost.md"
     md.write_text("\n".join(lines) + "\n")
     _plot(sph, peer, pd, IMG / "accuracy_cost_pareto.png")

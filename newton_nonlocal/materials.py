@@ -229,18 +229,23 @@ class PlasticMaterial(ElasticMaterial):
 class GranularMaterial(PlasticMaterial):
     """Dry (or cohesive) granular material: sand, gravel, soil that flows, for
     :class:`~newton_nonlocal.solvers.SolverProjectivePeridynamics` (effects ``plasticity`` and ``granular``).
+    **Experimental** (the solver warns).
 
-    A :class:`PlasticMaterial` whose particles renew their neighbourhood every substep (thesis eq. 127): bonds
-    are the granular particles within the horizon *now*, their reference is the current bond with the particle's
-    carried elastic strain taken out (``F_p = F_e^-1``), and the elastic strain is kept on the Drucker-Prager cone.
-    Grains that separate lose their bonds (no tension across a gap, the cone's apex), grains that meet are bonded
-    at their contact distance; a pile can therefore flow, spread and come to rest at its angle of repose.
-    Cohesionless by default (``cohesion = 0``: no tension at all). The thesis' density-dependent stiffness and
-    saturation (eq. 128-130) and its dry-sand freezing (eq. 131) are not implemented.
+    A :class:`PlasticMaterial` whose particles renew their neighbourhood every substep (thesis eq. 127): a bond whose
+    grains separated beyond the horizon is dropped (no tension across a gap), the others keep their reference, and a
+    grain that came within the horizon is bonded with the current bond mapped back through both ends' deformation,
+    never shorter than 0.9 spacing (the grain size). Grains of different bodies bond with each other. Cohesionless
+    by default (``cohesion = 0``). Measured (docs/peridynamics.md): sand at rest in a box stays at rest and a tall
+    column collapses, but a squat column stands with vertical sides: piles do not yet come to rest at their angle of
+    repose (validation card 15 fails). The thesis' density-dependent stiffness and saturation (eq. 128-130) and its
+    dry-sand freezing (eq. 131) are not implemented.
 
     Defaults: dry sand, bulk density 1600 kg/m^3, E = 3.5e5 Pa and nu = 0.3 (the numerical stiffness of Klar et
     al. 2016's sand; a stiffer grain skeleton needs more iterations), friction angle 30 deg, Coulomb friction 0.6
     against solids.
+
+    Raises:
+        ValueError naming the field: as :class:`PlasticMaterial`, and a non-zero ``critical_stretch``.
     """
 
     youngs_modulus: float = 3.5e5

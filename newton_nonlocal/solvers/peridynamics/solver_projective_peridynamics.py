@@ -241,10 +241,11 @@ class _Plasticity(Effect):
 
 
 class _Granular(Effect):
-    """Neighbour renewal of granular particles at the start of every substep (thesis eq. 127): their elastic
-    deformation is carried over (on the Drucker-Prager cone), their bonds are rebuilt from the current positions
-    in fixed per-particle slots (``Config.granular_bonds``), with the current bonds as the new reference. On when
-    some material is a :class:`~newton_nonlocal.GranularMaterial`; works with the ``plasticity`` effect."""
+    """Neighbour renewal of granular particles at the start of every substep (thesis eq. 127), in fixed
+    per-particle slots (``Config.granular_bonds``): bonds whose ends separated beyond the horizon are dropped, the
+    others keep their reference, and particles that came within the horizon are bonded with a reference mapped back
+    through both ends' deformation (:func:`~.kernels.granular_renew_bonds`). On when some material is a
+    :class:`~newton_nonlocal.GranularMaterial`; the plastic flow is the ``plasticity`` effect's."""
 
     name = "granular"
 
@@ -763,8 +764,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                 "not yet come to rest at their angle of repose (validation card 15 fails: squat cohesionless columns "
                 "stand) and plastic flow depends strongly on the iteration count (docs/peridynamics.md, 'Granular')",
                 stacklevel=2)
-            gr = self.pipeline.add(_Granular(self, gmask, pspacing))
-            gr.renew(self.rest_q)  # fill the granular slots (padding) from the rest state
+            self.pipeline.add(_Granular(self, gmask, pspacing))
         self.pipeline.add(_Predict(self))
         self.pipeline.add(_Elasticity(self))
         if self._plastic:
