@@ -1,8 +1,12 @@
 # SPDX-License-Identifier: Apache-2.0
 """Hard cases of the inelastic peridynamics (issue 5): a plastic pile at rest does not creep, a fast impact of a
-plastic and of a breakable block at dt = 1/30 s stays finite with bounded energy, and bonds never break at rest."""
+plastic and of a breakable block at dt = 1/30 s stays finite with bounded energy, bonds never break at rest; the
+(experimental) granular material: sand at rest in a box for 3 s does not creep, a fast impact on sand at dt = 1/30 s
+stays bounded with ``cg`` (strict xfail with the default Jacobi-Chebyshev, measured numbers in its reason)."""
 
 import numpy as np
+import pytest
+import warp as wp
 
 import newton
 import newton_nonlocal as nn
@@ -66,3 +70,76 @@ def test_no_bond_breaks_at_rest():
         s.step(s0, s1, None, None, 1.0 / 60.0)
         s0, s1 = s1, s0
     assert s.damage().max() == 0.0
+
+
+def _sand_impact(**cfg):
+    """A 4 cm rubber cube hits a 10 x 10 x 4 cm sand bed at 5 m/s, frames of 1/30 s (2 substeps), 1 s."""
+    import warnings
+
+    b = newton.ModelBuilder()
+    nn.SolverProjectivePeridynamics.register_custom_attributes(b)
+    nn.add_elastic_box(b, lower=(-0.05, -0.05, 0.0), upper=(0.05, 0.05, 0.04), spacing=0.01, material=nn.SAND)
+    nn.add_elastic_box(b, lower=(-0.02, -0.02, 0.06), upper=(0.02, 0.02, 0.10), spacing=0.01, material=nn.RUBBER,
+                       velocity=(0.0, 0.0, -5.0))
+    b.add_ground_plane()
+    m = b.finalize("cpu")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(substeps=2, self_collision=True,
+                                                                                      **cfg))
+    st, s1 = m.state(), m.state()
+    q0 = m.particle_q.numpy()
+    e0 = _kinetic(m, st)
+    for _ in range(30):
+        s.step(st, s1, None, None, 1.0 / 30.0)
+        st, s1 = s1, st
+    q = st.particle_q.numpy()
+    return e0, _kinetic(m, st), float(np.linalg.norm(q - q0, axis=1).max() / 0.01), bool(np.all(np.isfinite(q)))
+
+
+def test_fast_impact_on_sand_stays_bounded_with_cg():
+    """Fast impact on (experimental) sand at dt = 1/30 s with ``cg`` x 10: measured KE after 1 s 5.5e-5 J of the
+    0.88 J released (0.006 %), largest displacement 7.7 spacings (the cube sinks in)."""
+    e0, e1, disp, finite = _sand_impact(solver="cg", iterations=10)
+    assert finite and e1 < 0.01 * e0 and disp < 20.0, (e0, e1, disp)
+
+
+@pytest.mark.xfail(strict=True, reason="with the default Jacobi-Chebyshev x 20 the granular renewal changes the "
+                   "system under the fixed Chebyshev radius: measured KE 0.52 J at 0.17 s growing to 9.7 J at 1 s "
+                   "(0.88 J released), grains thrown 15 m at 16 m/s; Jacobi-Chebyshev x 80 ends at 0.03 J but throws "
+                   "grains 2 m; cg x 10 is bounded (test above)")
+def test_fast_impact_on_sand_stays_bounded_with_the_default_solver():
+    e0, e1, disp, finite = _sand_impact()
+    assert finite and e1 < 0.01 * e0 and disp < 20.0, (e0, e1, disp)
+
+
+def test_sand_at_rest_in_a_box_does_not_creep_for_3_s():
+    """Card 15's creep bound (no creep > 1 spacing per 10 s) on 800 grains in a box: measured, the largest
+    displacement reaches 0.232 spacing by 0.5 s (settling) and does not change to 3 s; KE ~5e-14 J."""
+    import warnings
+
+    b = newton.ModelBuilder()
+    nn.SolverProjectivePeridynamics.register_custom_attributes(b)
+    nn.add_elastic_box(b, lower=(-0.05, -0.05, 0.0), upper=(0.05, 0.05, 0.08), spacing=0.01,
+                       material=nn.GranularMaterial(friction=1.0))
+    b.add_ground_plane()
+    for c, h in [((-0.06, 0, 0.05), (0.01, 0.07, 0.05)), ((0.06, 0, 0.05), (0.01, 0.07, 0.05)),
+                 ((0, -0.06, 0.05), (0.07, 0.01, 0.05)), ((0, 0.06, 0.05), (0.07, 0.01, 0.05))]:
+        b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2])
+    m = b.finalize("cpu")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(substeps=4, solver="cg",
+                                                                                      iterations=10))
+    st, s1 = m.state(), m.state()
+    q0 = m.particle_q.numpy()
+    d_half = None
+    for f in range(180):
+        s.step(st, s1, None, None, 1.0 / 60.0)
+        st, s1 = s1, st
+        if f == 29:
+            d_half = np.linalg.norm(st.particle_q.numpy() - q0, axis=1).max() / 0.01
+    d_end = np.linalg.norm(st.particle_q.numpy() - q0, axis=1).max() / 0.01
+    assert np.all(np.isfinite(st.particle_q.numpy()))
+    assert d_end < 0.3 and d_end - d_half < 0.25 * 2.5 / 10.0, (d_half, d_end)  # creep < 1 spacing per 10 s
+    assert _kinetic(m, st) < 1e-6, _kinetic(m, st)
