@@ -762,7 +762,9 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                 "SolverProjectivePeridynamics: GranularMaterial is experimental: neighbour renewal works (grains "
                 "separate and re-bond, sand at rest in a box stays at rest, a tall column collapses), but piles do "
                 "not yet come to rest at their angle of repose (validation card 15 fails: squat cohesionless columns "
-                "stand) and plastic flow depends strongly on the iteration count (docs/peridynamics.md, 'Granular')",
+                "stand), plastic flow depends strongly on the iteration count, and the default Jacobi-Chebyshev x 20 "
+                "gained energy in a fast impact on sand (use solver='cg' or >= 80 iterations; docs/peridynamics.md, "
+                "'Granular')",
                 stacklevel=2)
             self.pipeline.add(_Granular(self, gmask, pspacing))
         self.pipeline.add(_Predict(self))
