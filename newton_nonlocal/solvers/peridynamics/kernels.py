@@ -141,6 +141,17 @@ def fill_bonds(
             n += 1
 
 
+@wp.func
+def shape_inverse(K: wp.mat33, regularization: float) -> wp.mat33:
+    """``K^-1`` of a shape matrix, Tikhonov-regularised by ``regularization`` x its trace (shells and rods have a
+    rank-deficient ``K``), inverted in units of its trace (det(K) ~ dx^15 underflows float32 at millimetre
+    spacing); 0 for an empty neighbourhood. Shared by the rest shape matrices and the granular renewal."""
+    tr = K[0, 0] + K[1, 1] + K[2, 2]
+    if tr > 0.0:
+        return wp.inverse((K + (regularization * tr) * wp.identity(n=3, dtype=float)) / tr) / tr
+    return wp.mat33(0.0)
+
+
 @wp.kernel
 def shape_matrices(
     rest: wp.array[wp.vec3],
@@ -163,12 +174,7 @@ def shape_matrices(
         bond_xi[b] = xi
         K += vol[j] * wp.outer(xi, xi)
         s += vol[j]
-    tr = K[0, 0] + K[1, 1] + K[2, 2]
-    if tr > 0.0:
-        K += (regularization * tr) * wp.identity(n=3, dtype=float)
-        kinv[i] = wp.inverse(K / tr) / tr  # scaled: det(K) ~ dx^15 underflows float32 at millimetre spacing
-    else:
-        kinv[i] = wp.mat33(0.0)
+    kinv[i] = shape_inverse(K, regularization)
     w0[i] = s
 
 
@@ -1380,9 +1386,4 @@ def granular_renew_bonds(
     for k in range(n):
         xi = bond_xi[b0 + k]
         K += vol[bond_j[b0 + k]] * wp.outer(xi, xi)
-    tr = K[0, 0] + K[1, 1] + K[2, 2]
-    if tr > 0.0:
-        K += (regularization * tr) * wp.identity(n=3, dtype=float)
-        kinv[i] = wp.inverse(K / tr) / tr
-    else:
-        kinv[i] = wp.mat33(0.0)
+    kinv[i] = shape_inverse(K, regularization)
