@@ -17,6 +17,7 @@ from .authoring import (
     add_fluid_sphere,
     add_rod,
     attach_particles,
+    elastic_material_row,
     pin_particles,
 )
 from .materials import (
@@ -30,12 +31,13 @@ from .materials import (
     PlasticMaterial,
     ViscoelasticMaterial,
 )
-from .solvers import EmbeddedMesh, SolverNonlocalSPH, SolverProjectivePeridynamics
+from .solvers import PARTICLE_MATERIALS, EmbeddedMesh, SolverNonlocalSPH, SolverProjectivePeridynamics
 
 __version__ = "0.1.0"
 
 __all__ = [
     "CLOTH",
+    "PARTICLE_MATERIALS",
     "RUBBER",
     "SAND",
     "WATER",
@@ -60,5 +62,6 @@ __all__ = [
     "add_fluid_sphere",
     "add_rod",
     "attach_particles",
+    "elastic_material_row",
     "pin_particles",
 ]

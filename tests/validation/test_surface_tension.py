@@ -218,9 +218,10 @@ def test_thin_jet_spreads_on_the_floor_without_fracture():
 
 def test_drop_on_a_floor_stays_bounded():
     """A 2D water drop (R = 1 mm, 10 spacings, shells) set down on a floor with gravity: no particle faster than the
-    capillary speed sqrt(sigma / (rho R)) = 0.27 m/s over 20 ms (measured at most 0.12 m/s). It spreads slowly (the
-    solid counts as filled volume in the air fraction, so the wall wets): apparent contact angle 160 -> 120 deg in
-    20 ms and still falling; there is no contact-angle (adhesion) control yet (docs/surface.md)."""
+    capillary speed sqrt(sigma / (rho R)) = 0.27 m/s over 20 ms (measured at most 0.12 m/s). It spreads slowly under
+    gravity: apparent contact angle 160 -> 120 deg in 20 ms and still falling (without gravity it keeps 161-164 deg:
+    the contact line feels no force); there is no contact-angle (adhesion) control yet (docs/surface.md, two
+    models tried and measured)."""
     R, dx = 1.0e-3, 1.0e-4
     water = nn.FluidMaterial(density=1000.0, viscosity=1.0e-3, surface_tension=0.0728)
     b = newton.ModelBuilder()

@@ -7,6 +7,7 @@ import math
 import warnings
 from dataclasses import dataclass
 
+import newton
 import numpy as np
 import warp as wp
 from newton import Model, ModelBuilder
@@ -22,9 +23,14 @@ from ...core.pcg import PCG
 from . import kernels
 from .calibration import KIND_ROD, KIND_SHELL, KIND_SOLID, calibrate, prototype_offsets
 
-__all__ = ["SolverProjectivePeridynamics"]
+__all__ = ["PARTICLE_MATERIALS", "SolverProjectivePeridynamics"]
 
 NAMESPACE = "pd"
+
+PARTICLE_MATERIALS = 1 << 20
+"""Bit for :meth:`SolverProjectivePeridynamics.notify_model_changed`: the particles' ``pd:material`` rows or the
+rows' values changed (phase change). Outside the bits of :class:`newton.ModelFlags`; ``ModelFlags.ALL`` implies
+it."""
 KIND_NAMES = {KIND_SOLID: "solid", KIND_SHELL: "shell", KIND_ROD: "rod"}
 
 
@@ -620,20 +626,10 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         nmat = len(E)
         if np.any(material[pd] >= nmat):
             raise ValueError("SolverProjectivePeridynamics: a particle references an unknown pd material row")
-        nu = ns.material_poisson_ratio.numpy()
-        damping = ns.material_damping.numpy()
-        beta = ns.material_deviatoric_fraction.numpy()
-        friction = ns.material_friction.numpy()
-        phi = ns.material_friction_angle.numpy() if hasattr(ns, "material_friction_angle") else -np.ones(len(E))
-        cohesion = ns.material_cohesion.numpy() if hasattr(ns, "material_cohesion") else np.zeros(len(E))
-        crit = ns.material_critical_stretch.numpy() if hasattr(ns, "material_critical_stretch") else np.zeros(len(E))
-        dp_match = ns.material_dp_match.numpy() if hasattr(ns, "material_dp_match") else np.zeros(len(E), np.int32)
-        gran_rows = (ns.material_granular.numpy() if hasattr(ns, "material_granular")
-                     else np.zeros(len(E), np.int32))
-        visc = ns.material_viscosity.numpy() if hasattr(ns, "material_viscosity") else np.zeros(len(E))
+        tables = self._material_tables()
+        damping, friction, crit, gran_rows = tables["damping"], tables["friction"], tables["crit"], tables["granular"]
         kinds = ns.body_kind.numpy()
         spacings = ns.body_spacing.numpy()
-        horizons = ns.body_horizon.numpy() if hasattr(ns, "body_horizon") else np.zeros(len(kinds))
         if np.any(body[pd] >= len(kinds)):
             raise ValueError("SolverProjectivePeridynamics: a particle references an unknown pd body row")
         vol = ns.volume.numpy().astype(np.float64)
@@ -651,37 +647,9 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         pspacing[pd] = spacings[body[pd]]
         self.spacing_min = float(np.min(pspacing[pd]))
         ratio = cfg.horizon_ratio
-        coef = np.zeros((n, 4), np.float64)
-        proto_w0 = np.zeros(n, np.float64)
+        self._pd_mask, self._pd_body, self._pd_vol = pd, body, vol
         self.calibration = {}
-        for bid in np.unique(body[pd]):
-            sel = pd & (body == bid)
-            mats = np.unique(material[sel])
-            k = int(kinds[bid])
-            dx = float(spacings[bid])
-            v_ref = float(np.median(vol[sel]))
-            b_ratio = float(horizons[bid]) if horizons[bid] > 0.0 else ratio
-            offs = prototype_offsets(k, b_ratio)
-            w0_proto = float(np.mean([len(o) for o in offs])) * v_ref
-            for m in mats:
-                c, kv, kd, nu_model = calibrate(k, float(E[m]), float(nu[m]), v_ref, b_ratio)
-                if k == KIND_SHELL and abs(nu_model - float(nu[m])) > 0.01:
-                    key = ("shell_nu", int(m))
-                    if key not in self.calibration:
-                        warnings.warn(
-                            f"SolverProjectivePeridynamics: material row {int(m)} asks for poisson_ratio {nu[m]:.3g}; "
-                            f"a one-layer shell can only represent its lattice's {nu_model:.3g} in-plane (thesis "
-                            "bond energy); the Young's modulus is matched, the Poisson ratio is not",
-                            stacklevel=2)
-                self.calibration[(int(bid), int(m))] = {"kind": KIND_NAMES[k], "c": c, "kv": kv, "kd": kd,
-                                                        "poisson_ratio_model": nu_model, "spacing": dx}
-                sm = sel & (material == m)
-                b_ = float(beta[m])
-                coef[sm, 0] = b_ * c
-                coef[sm, 1] = 2.0 * (1.0 - b_) * c
-                coef[sm, 2] = kv
-                coef[sm, 3] = kd
-            proto_w0[sel] = w0_proto
+        coef, proto_w0 = self._coefficients(material)
         self._active = wp.array(pd.astype(np.int32), dtype=wp.int32, device=dev)
         self._world = model.particle_world
         self._body = ns.body
@@ -724,28 +692,10 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         # the plastic reference F_p, allocated only when some particle is plastic
         # ViscoelasticMaterial rows (viscosity > 0) share the machinery: F = F_e F_p, with a Maxwell relaxation of
         # the deviatoric elastic strain instead of a yield surface (relaxation time tau per particle)
-        plastic_rows = np.where(phi >= 0.0)[0]
-        visco_rows = np.where(visc > 0.0)[0]
-        plastic_p = pd & np.isin(material, plastic_rows)
-        visco_p = pd & np.isin(material, visco_rows)
+        dp, tau, plastic_p, visco_p = self._yield_constants(material)
         self._plastic = int(np.any(plastic_p | visco_p))
         self._viscoelastic = bool(np.any(visco_p))
         if self._plastic:
-            dp = np.zeros((n, 4), np.float64)
-            dp[:, 0] = -1.0
-            tau = np.zeros(n, np.float64)
-            for m in set(plastic_rows.tolist()) | set(visco_rows.tolist()):
-                e_, nu_ = float(E[m]), float(nu[m])
-                mu_, lam_ = e_ / (2.0 * (1.0 + nu_)), e_ * nu_ / ((1.0 + nu_) * (1.0 - 2.0 * nu_))
-                if visc[m] > 0.0:
-                    sel = visco_p & (material == m)
-                    dp[sel] = (3.0e38, 0.0, mu_, lam_)  # never yields: the flow is the Maxwell relaxation
-                    tau[sel] = float(visc[m]) / mu_
-                    continue
-                sel = plastic_p & (material == m)
-                a_, b_ = drucker_prager_constants(float(phi[m]), float(cohesion[m]),
-                                                  "plane_strain" if dp_match[m] == 1 else "compression")
-                dp[sel] = (a_, b_, mu_, lam_)
             self._dp = wp.array(dp.astype(np.float32), dtype=wp.vec4, device=dev)
             self._fp = wp.array(np.tile(np.eye(3, dtype=np.float32), (n, 1, 1)), dtype=wp.mat33, device=dev)
         else:
@@ -753,6 +703,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
 
         # granular particles (GranularMaterial rows) renew their bonds every substep in fixed slots
         gmask = pd & (gran_rows[mat_p] == 1)
+        self._granular_mask, self._visco_mask = gmask, visco_p
         self._granular = bool(np.any(gmask))
         sand = gmask & ~visco_p
 
@@ -802,11 +753,12 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         wp.launch(kernels.shape_matrices, dim=n,
                   inputs=[self.rest_q, self._bond_start, self._bond_j, self._vol, cfg.regularization],
                   outputs=[self._bond_xi, self._kinv, w0], device=dev)
+        corr = np.ones(n)
         if cfg.surface_correction:
             w0n = w0.numpy().astype(np.float64)
-            corr = np.ones(n)
             corr[pd] = np.clip(proto_w0[pd] / np.maximum(w0n[pd], 1e-30), 1.0, 4.0)
             coef *= corr[:, None]
+        self._corr = corr
         self._coef = wp.array(coef.astype(np.float32), dtype=wp.vec4, device=dev)
         self._shapes, self._shape_ids = build_shape_set(model, solver_name="SolverProjectivePeridynamics")
         couple = (cfg.body_coupling != "none" and self._shapes.count > 0
@@ -874,6 +826,176 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         if self._fracture:
             self._critical_stretch = wp.array(sc.astype(np.float32), dtype=float, device=dev)
             self.pipeline.add(_Fracture(self))
+
+    def notify_model_changed(self, flags) -> None:
+        """Take up changed particle materials (phase change; thesis fig. 55): call with :data:`PARTICLE_MATERIALS`
+        (or ``newton.ModelFlags.ALL``) after writing new rows into ``model.pd.material`` (per particle) or new
+        values into the ``pd:material_*`` rows. Other flags are ignored (shapes and bodies are read every step).
+
+        What changes: the bond coefficients (calibrated again per body and material), damping, friction, the
+        Drucker-Prager constants and the critical stretch; particle masses follow the new density
+        (``model.particle_mass``, kinematic particles stay kinematic). What is kept: positions, velocities, bonds,
+        broken bonds and the plastic reference ``F_p`` - a plastic body switched to an elastic material keeps its
+        permanent deformation as its new rest shape; an elastic body switched to a plastic one starts from
+        ``F_p = I``. Effects follow on demand: the first plastic (or breakable) row allocates and starts the
+        ``plasticity`` (``fracture``) effect; it then stays (its state is kept). Rows for the materials a body
+        will switch to are made at authoring time with :func:`newton_nonlocal.elastic_material_row`. Not
+        supported (ValueError): particles entering or leaving a :class:`~newton_nonlocal.GranularMaterial` or
+        :class:`~newton_nonlocal.ViscoelasticMaterial` (their bond slots are laid out when the solver is made),
+        rows the model does not have. A CUDA graph captured before the call must be captured again when an
+        effect was added. Host-side (reads and writes the model); not for inside a captured step."""
+        f = int(flags)
+        full = int(newton.ModelFlags.ALL)
+        if not (f & PARTICLE_MATERIALS or (f & full) == full):
+            return
+        self._update_materials()
+
+    def _update_materials(self) -> None:
+        ns = getattr(self.model, NAMESPACE)
+        pd, n, dev = self._pd_mask, self._n, self.device
+        material = ns.material.numpy()
+        t = self._material_tables()
+        nmat = len(t["E"])
+        bad = np.where(pd & ((material < 0) | (material >= nmat)))[0]
+        if len(bad):
+            i = int(bad[0])
+            raise ValueError(
+                f"SolverProjectivePeridynamics.notify_model_changed: particle {i} has pd:material {int(material[i])}, "
+                f"not one of the model's {nmat} pd material rows; make the rows a body will switch to before "
+                "finalize with newton_nonlocal.elastic_material_row(builder, material)")
+        mat_p = np.where(pd, material, 0)
+        gmask = pd & (t["granular"][mat_p] == 1)
+        dp, tau, plastic_p, visco_p = self._yield_constants(material)
+        for mask, old, what in ((gmask, self._granular_mask, "GranularMaterial or ViscoelasticMaterial"),
+                                (visco_p, self._visco_mask, "ViscoelasticMaterial")):
+            moved = np.where(mask != old)[0]
+            if len(moved):
+                i = int(moved[0])
+                raise ValueError(
+                    f"SolverProjectivePeridynamics.notify_model_changed: particle {i} would "
+                    f"{'enter' if mask[i] else 'leave'} a {what} row ({len(moved)} particles in all); switching into or "
+                    "out of renewing materials at run time is not supported (their bond slots are laid out when the "
+                    "solver is made): make a new solver from the model")
+        coef, _ = self._coefficients(material)
+        self._coef.assign((coef * self._corr[:, None]).astype(np.float32))
+        self._damp.assign(np.where(pd, t["damping"][mat_p], 0.0).astype(np.float32))
+        self._fric.assign(np.where(pd, t["friction"][mat_p], 0.0).astype(np.float32))
+        mass = self.model.particle_mass.numpy().astype(np.float64)
+        new_mass = np.where(pd & (mass > 0.0), t["density"][mat_p].astype(np.float64) * self._pd_vol, mass)
+        self.model.particle_mass.assign(new_mass.astype(np.float32))
+        self.model.particle_inv_mass.assign(
+            np.where(new_mass > 0.0, 1.0 / np.maximum(new_mass, 1e-30), 0.0).astype(np.float32))
+        if self._track_touch:
+            nb = self._body_mass.shape[0]
+            bm = np.bincount(self._pd_body[pd], weights=new_mass[pd], minlength=nb)[:nb]
+            self._body_mass.assign(np.maximum(bm, 1e-30).astype(np.float32))
+        if np.any(plastic_p | visco_p) and not self._plastic:
+            self._dp = wp.array(dp.astype(np.float32), dtype=wp.vec4, device=dev)
+            self._fp = wp.array(np.tile(np.eye(3, dtype=np.float32), (n, 1, 1)), dtype=wp.mat33, device=dev)
+            self._plastic = 1
+            self.pipeline.add(_Plasticity(self, None))
+        elif self._plastic:
+            self._dp.assign(dp.astype(np.float32))
+        sc = np.where(pd, t["crit"][mat_p], 0.0).astype(np.float32)
+        if np.any(sc > 0.0) and not self._fracture:
+            if self._granular:
+                raise ValueError("SolverProjectivePeridynamics.notify_model_changed: fracture (critical_stretch > 0) "
+                                 "and a GranularMaterial cannot share a solver yet; simulate them with two solvers")
+            self._critical_stretch = wp.array(sc, dtype=float, device=dev)
+            self._fracture = True
+            self.pipeline.add(_Fracture(self))
+        elif self._fracture:
+            self._critical_stretch.assign(sc)
+
+    def _material_tables(self) -> dict:
+        """The ``pd:material`` rows of the model as NumPy arrays (defaults where an attribute is absent)."""
+        ns = getattr(self.model, NAMESPACE)
+        E = ns.material_youngs_modulus.numpy()
+        k = len(E)
+
+        def get(name, default, dtype=np.float32):
+            return getattr(ns, name).numpy() if hasattr(ns, name) else np.full(k, default, dtype)
+
+        return {"E": E, "nu": ns.material_poisson_ratio.numpy(), "density": get("material_density", 1000.0),
+                "damping": ns.material_damping.numpy(), "beta": ns.material_deviatoric_fraction.numpy(),
+                "friction": ns.material_friction.numpy(), "phi": get("material_friction_angle", -1.0),
+                "cohesion": get("material_cohesion", 0.0), "crit": get("material_critical_stretch", 0.0),
+                "dp_match": get("material_dp_match", 0, np.int32), "granular": get("material_granular", 0, np.int32),
+                "viscosity": get("material_viscosity", 0.0)}
+
+    def _coefficients(self, material: np.ndarray):
+        """Per-particle bond coefficients ``(n, 4)`` of the calibration of each (body kind, material) and the
+        prototype neighbourhood volume of each particle (before the surface correction); fills
+        :attr:`calibration`."""
+        ns = getattr(self.model, NAMESPACE)
+        t = self._material_tables()
+        E, nu, beta = t["E"], t["nu"], t["beta"]
+        pd, body, vol = self._pd_mask, self._pd_body, self._pd_vol
+        kinds = ns.body_kind.numpy()
+        spacings = ns.body_spacing.numpy()
+        horizons = ns.body_horizon.numpy() if hasattr(ns, "body_horizon") else np.zeros(len(kinds))
+        ratio = self.config.horizon_ratio
+        n = self._n
+        coef = np.zeros((n, 4), np.float64)
+        proto_w0 = np.zeros(n, np.float64)
+        for bid in np.unique(body[pd]):
+            sel = pd & (body == bid)
+            mats = np.unique(material[sel])
+            k = int(kinds[bid])
+            dx = float(spacings[bid])
+            v_ref = float(np.median(vol[sel]))
+            b_ratio = float(horizons[bid]) if horizons[bid] > 0.0 else ratio
+            offs = prototype_offsets(k, b_ratio)
+            w0_proto = float(np.mean([len(o) for o in offs])) * v_ref
+            for m in mats:
+                c, kv, kd, nu_model = calibrate(k, float(E[m]), float(nu[m]), v_ref, b_ratio)
+                if k == KIND_SHELL and abs(nu_model - float(nu[m])) > 0.01:
+                    key = ("shell_nu", int(m))
+                    if key not in self.calibration:
+                        warnings.warn(
+                            f"SolverProjectivePeridynamics: material row {int(m)} asks for poisson_ratio {nu[m]:.3g}; "
+                            f"a one-layer shell can only represent its lattice's {nu_model:.3g} in-plane (thesis "
+                            "bond energy); the Young's modulus is matched, the Poisson ratio is not",
+                            stacklevel=3)
+                self.calibration[(int(bid), int(m))] = {"kind": KIND_NAMES[k], "c": c, "kv": kv, "kd": kd,
+                                                        "poisson_ratio_model": nu_model, "spacing": dx}
+                sm = sel & (material == m)
+                b_ = float(beta[m])
+                coef[sm, 0] = b_ * c
+                coef[sm, 1] = 2.0 * (1.0 - b_) * c
+                coef[sm, 2] = kv
+                coef[sm, 3] = kd
+            proto_w0[sel] = w0_proto
+        return coef, proto_w0
+
+    def _yield_constants(self, material: np.ndarray):
+        """Per-particle Drucker-Prager constants ``(n, 4)`` = (A, B, mu, lambda) (A < 0: elastic; A = 3e38: a Maxwell
+        fluid that never yields), the Maxwell relaxation time tau [s] (0: none) and the plastic / viscoelastic
+        masks."""
+        t = self._material_tables()
+        E, nu, phi, visc = t["E"], t["nu"], t["phi"], t["viscosity"]
+        pd = self._pd_mask
+        n = self._n
+        plastic_rows = np.where(phi >= 0.0)[0]
+        visco_rows = np.where(visc > 0.0)[0]
+        plastic_p = pd & np.isin(material, plastic_rows)
+        visco_p = pd & np.isin(material, visco_rows)
+        dp = np.zeros((n, 4), np.float64)
+        dp[:, 0] = -1.0
+        tau = np.zeros(n, np.float64)
+        for m in set(plastic_rows.tolist()) | set(visco_rows.tolist()):
+            e_, nu_ = float(E[m]), float(nu[m])
+            mu_, lam_ = e_ / (2.0 * (1.0 + nu_)), e_ * nu_ / ((1.0 + nu_) * (1.0 - 2.0 * nu_))
+            if visc[m] > 0.0:
+                sel = visco_p & (material == m)
+                dp[sel] = (3.0e38, 0.0, mu_, lam_)  # never yields: the flow is the Maxwell relaxation
+                tau[sel] = float(visc[m]) / mu_
+                continue
+            sel = plastic_p & (material == m)
+            a_, b_ = drucker_prager_constants(float(phi[m]), float(t["cohesion"][m]),
+                                              "plane_strain" if t["dp_match"][m] == 1 else "compression")
+            dp[sel] = (a_, b_, mu_, lam_)
+        return dp, tau, plastic_p, visco_p
 
     def _authored_bonds(self, ns, pd, body, n):
         """CSR ``(start, j)`` of the bonds authored as ``pd:bond`` rows (both directions), or None."""

@@ -832,6 +832,17 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
             self.pipeline.add(_Redistribution(self))
         self._check_clear_of_solids(model.particle_q, model.body_q)
 
+    def notify_model_changed(self, flags) -> None:
+        """Shapes, bodies and gravity are read every step, so most model changes need no call. Fluid materials
+        changing at run time (``newton_nonlocal.PARTICLE_MATERIALS``) are not supported yet: refused with a
+        ValueError rather than ignored (make a new solver from the model)."""
+        from ..peridynamics import PARTICLE_MATERIALS
+
+        if int(flags) & PARTICLE_MATERIALS:
+            raise ValueError("SolverNonlocalSPH.notify_model_changed: changing fluid materials at run time is not "
+                             "supported yet (the effects and their arrays follow the materials the solver was made "
+                             "with); make a new SolverNonlocalSPH from the model")
+
     def collect_body_wrenches(self, body_f: wp.array | None = None) -> wp.array | None:
         """The fluid's push on each dynamic body over the last :meth:`step`, as a wrench [N, N m] (world frame,
         torque about the body's centre of mass) averaged over the step: added into ``body_f`` (``(body_count,)``
