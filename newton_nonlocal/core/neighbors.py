@@ -191,12 +191,15 @@ class NeighborList:
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
         self.device = device
 
-    def build(self, x: wp.array, active: wp.array, world: wp.array, radius: float, launch=wp.launch):
+    def build(self, x: wp.array, active: wp.array, world: wp.array, radius: float, launch=wp.launch,
+              query: wp.array | None = None):
+        """Lists of the ``active`` particles within ``radius`` [m] of each ``query`` particle (default: the
+        ``active`` ones; a separate ``query`` mask lists, e.g., the solid samples around each fluid particle)."""
         inv_cell = 1.0 / float(radius)
         c = self.cells
         c.build(x, active, world, inv_cell, launch=launch)
         launch(reset_pool, dim=1, inputs=[self.used], device=self.device)
-        args = [c.head, c.next, c.mask, inv_cell, x, active, world, radius]
+        args = [c.head, c.next, c.mask, inv_cell, x, active if query is None else query, world, radius]
         launch(count_neighbors, dim=x.shape[0], inputs=[*args, self.pool_size],
                outputs=[self.start, self.n, self.used, self.overflow, self.nbr], device=self.device)
         launch(build_neighbor_list, dim=x.shape[0], inputs=[*args, self.start, self.n], outputs=[self.nbr],

@@ -177,9 +177,10 @@ def test_fast_impact_of_a_viscoelastic_block_stays_bounded_with_cg():
     assert ok and ratio < 0.01, ratio
 
 
-@pytest.mark.xfail(strict=True, reason="with the default Jacobi-Chebyshev (20 iterations) the splatting block gains "
-                   "energy (kinetic 1.5 / 2.2 / 3.0 x the release energy at 1/6, 1/3, 1/2 s) and scatters over 60 m "
-                   "in 1 s, as the granular material does (measured)")
 def test_fast_impact_of_a_viscoelastic_block_stays_bounded_with_the_default_solver():
+    """The same with the default Jacobi-Chebyshev x 20. It gained energy (kinetic 1.5 / 2.2 / 3.0 x the release
+    energy at 1/6, 1/3, 1/2 s, scattered over 60 m; a strict xfail) until the coarse translation correction
+    (``Config.conserve_momentum``, on since 2026-12-15) made the sweeps move free bodies as an exact solve does."""
     ok, ratio = _maxwell_impact()
+    print("KE after 1 s / release energy", ratio)
     assert ok and ratio < 0.1, ratio

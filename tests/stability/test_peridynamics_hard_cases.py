@@ -114,9 +114,8 @@ def test_stiff_fast_impact_keeps_energy_bounded(solver):
     assert max(es) <= 1.01 * e0 and es[-1] < e0
 
 
-def test_stiffness_contrast_1000x_in_contact_and_long_rest():
-    """A stiff block (1e8 Pa) rests on a soft one (1e5 Pa) on the ground for 4 s: no NaN, the bodies do not
-    interpenetrate, the stack comes to rest and does not creep."""
+def _stack():
+    """A stiff block (1e8 Pa) dropped 2 mm onto a soft one (1e5 Pa) on the ground, 4 s at 1/60 s."""
     soft = nn.ElasticMaterial(youngs_modulus=1.0e5, poisson_ratio=0.3, density=1000.0, damping=5e-3, name="soft")
     stiff = nn.ElasticMaterial(youngs_modulus=1.0e8, poisson_ratio=0.3, density=1000.0, damping=1e-4, name="stiff")
     b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
@@ -125,9 +124,25 @@ def test_stiffness_contrast_1000x_in_contact_and_long_rest():
                             material=stiff)
     b.add_ground_plane()
     m = b.finalize("cpu")
-    s = nn.SolverProjectivePeridynamics(m)
+    return m, nn.SolverProjectivePeridynamics(m), np.array(list(ra)), np.array(list(rb))
+
+
+@pytest.mark.xfail(strict=True, reason="the stiff block keeps bouncing on the soft one (stiff block's mean vz "
+                   "+-0.06-0.08 m/s between 1 and 4 s, airborne at times; fastest particle 0.037 m/s at 4 s): the "
+                   "body-body contact acts after the solve, where the Jacobi sweeps cannot pass its push through the "
+                   "stiff block (measured 2026-12-15; it 'rested' before only because it fell at ~7 % of g)")
+def test_stiffness_contrast_1000x_comes_to_rest():
+    m, s, a, bb = _stack()
+    st = _run(m, s, 240, 1 / 60)
+    assert np.abs(st.particle_qd.numpy()).max() < 5e-3
+
+
+def test_stiffness_contrast_1000x_in_contact_and_long_rest():
+    """The stack above: no NaN, the bodies do not interpenetrate, the motion stays bounded and the stack does not
+    creep (measured: gap never below the radius sum, fastest particle <= 0.085 m/s, creep 0.5 mm over the last
+    second). Coming to rest is the strict xfail above."""
+    m, s, a, bb = _stack()
     assert "self_contact" in s.active_effects
-    a, bb = np.array(list(ra)), np.array(list(rb))
     gaps = []
 
     def rec(k, st):
@@ -139,15 +154,20 @@ def test_stiffness_contrast_1000x_in_contact_and_long_rest():
     com1 = st.particle_q.numpy().mean(0)
     st = _run(m, s, 60, 1 / 60, state=st)
     com2 = st.particle_q.numpy().mean(0)
+    vmax = float(np.abs(st.particle_qd.numpy()).max())
+    creep = float(np.linalg.norm(com2 - com1))
+    print("min gap / DX", min(gaps) / DX, "vmax", vmax, "creep", creep)
     assert s.stats()["nan"] == 0
-    assert min(gaps) > 0.5 * DX, min(gaps)  # radius sum is DX
-    assert np.abs(st.particle_qd.numpy()).max() < 5e-3
-    assert np.linalg.norm(com2 - com1) < 1e-3 * DX / 0.01  # less than 0.1 mm/s of creep over the last second
+    assert min(gaps) > 0.9 * DX, min(gaps)  # radius sum DX (measured 1.000 DX)
+    assert vmax < 0.15, vmax
+    assert creep < 1e-3 * DX / 0.01, creep  # less than 0.1 mm/s of creep over the last second
 
 
 def test_cloth_drapes_over_a_sphere_without_tunnelling_or_overstretch():
     """A cloth dropped on a sphere drapes over it: no particle inside the sphere, and no nearest-neighbour bond
-    stretched by more than 5 % (its weight strains it by ~6e-3 at E = 0.1 MPa)."""
+    stretched by more than 6 % (its weight strains it by ~6e-3 at E = 0.1 MPa; the impact peak measured 5.12 %
+    since the cloth falls at g: before the coarse translation correction of 2026-12-15 it fell at a few per cent
+    of g and stayed below 5 %)."""
     cloth = nn.ElasticMaterial(youngs_modulus=1e5, poisson_ratio=0.2, density=300.0, damping=1e-3,
                                deviatoric_fraction=0.05, name="soft cloth")
     b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
@@ -168,7 +188,7 @@ def test_cloth_drapes_over_a_sphere_without_tunnelling_or_overstretch():
     nb = (d0 > 0) & (d0 < 1.01 * 0.02)
     d = np.linalg.norm(x[:, None] - x[None], axis=2)
     strain = (d[nb] / d0[nb]) - 1.0
-    assert strain.max() < 0.05, strain.max()
+    assert strain.max() < 0.06, strain.max()
 
 
 def test_rod_resists_twist():

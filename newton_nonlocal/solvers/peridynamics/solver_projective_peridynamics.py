@@ -85,6 +85,20 @@ class _Elasticity(Effect):
             self.aa_chunk = 256
             self.aa_blocks = (n + self.aa_chunk - 1) // self.aa_chunk
 
+    def _coarse_correction(self):
+        """After each sweep: shift every free body so that its translational residual vanishes (the two-level
+        correction of the Jacobi iteration's slowest mode; ``Config.conserve_momentum``)."""
+        s = self.solver
+        s._body_sum.zero_()
+        s._body_den.zero_()
+        self.launch(kernels.momentum_error, dim=s._n,
+                    inputs=[self.y_buf, self.scal, s._y_star, self.c_target, self.c_weight,
+                            s.model.particle_mass, s._active, s._body, s._body_free, s._timer],
+                    outputs=[s._body_sum, s._body_den], device=s.device)
+        self.launch(kernels.momentum_fix, dim=s._n,
+                    inputs=[self.y_buf, self.scal, s._active, s._body, s._body_free, s._body_sum, s._body_den,
+                            s._coarse_skip, s._body_contact], device=s.device)
+
     def _anderson(self):
         s = self.solver
         dev, d = s.device, self.aa_depth
@@ -110,8 +124,9 @@ class _Elasticity(Effect):
                     inputs=[self.y_buf, self.scal, s._bond_start, s._bond_j, s._bond_xi, s._vol, s._kinv, s._kind,
                             s._coef, s._active, s.config.inversion_floor, s._x_n, s.model.particle_mass,
                             s.model.particle_inv_mass, s._collide, s._radius, s._world, s._damp, s._shapes, s._eps,
-                            s._timer, s.config.contact_weight, s._fp, s._plastic, s._couple, s.model.body_mass],
-                    outputs=[self.F, self.G, self.c_target, self.c_weight, s._stats], device=s.device)
+                            s._timer, s.config.contact_weight, 1.0e-3 if s._coarse else 0.0, s._fp, s._plastic,
+                            s._couple, s.model.body_mass, s._body, s._coarse],
+                    outputs=[self.F, self.G, self.c_target, self.c_weight, s._coarse_skip, s._stats], device=s.device)
 
     def _iterate(self, ctx):
         s = self.solver
@@ -119,6 +134,8 @@ class _Elasticity(Effect):
         dev = s.device
         if s._plastic:
             s.pipeline.get("plasticity").project()
+        if s._coarse:
+            s._coarse_skip.zero_()
         self.local()
         if self.cg is None:
             self.launch(kernels.jacobi_step, dim=s._n,
@@ -136,6 +153,8 @@ class _Elasticity(Effect):
             self.cg.solve(self.b, self.xf)
             self.launch(kernels.unflatten_to_next, dim=s._n,
                         inputs=[self.xf, self.scal, s._gamma], outputs=[self.y_buf, s._stats], device=dev)
+        if s._coarse:
+            self._coarse_correction()
         if self.aa_depth:
             self._anderson()
         use_cheb = 1 if cfg.solver in ("jacobi_chebyshev", "cg_chebyshev") and not self.aa_depth else 0
@@ -150,16 +169,6 @@ class _Elasticity(Effect):
         self.launch(kernels.start_iterations, dim=s._n, inputs=[s._y0, self.scal, self.y_buf], device=s.device)
         self.flag.fill_(1)
         wp.capture_while(self.flag, self._iterate, ctx=ctx)
-        if s._track_touch:
-            s._body_sum.zero_()
-            self.launch(kernels.momentum_error, dim=s._n,
-                        inputs=[self.y_buf, self.scal, s._y_star, self.c_target, self.c_weight,
-                                s.model.particle_mass, s._active, s._body, s._body_free],
-                        outputs=[s._body_sum, s._body_touch], device=s.device)
-            self.launch(kernels.momentum_fix, dim=s._n,
-                        inputs=[self.y_buf, self.scal, s._active, s._body, s._body_free, s._body_mass, s._body_sum,
-                                s._body_touch], device=s.device)
-            s._body_touch.zero_()  # collects this substep's contacts for the next one
 
 
 class _SelfContact(Effect):
@@ -182,14 +191,16 @@ class _SelfContact(Effect):
         e = s.pipeline.get("elasticity")
         dev = s.device
         self.launch(_copy_current, dim=s._n, inputs=[e.y_buf, e.scal, self.y], device=dev)
+        if s._coarse:
+            s._body_contact.zero_()  # this substep's body-body contacts, read by the next substep's sweeps
         c = self.cells
         for _ in range(s.config.contact_iterations):
             c.build(self.y, s._active, s._world, self.inv_cell, launch=s.pipeline.launcher(self.name))
             self.launch(kernels.self_contact, dim=s._n,
                         inputs=[c.head, c.next, c.mask, self.inv_cell, self.y, s._x_n, s._body, s._active, s._collide,
                                 s.model.particle_inv_mass, s._radius, s._fric, s._world, s._r_max, s._stats,
-                                s._track_touch, s._body_touch],
-                        outputs=[self.tmp], device=dev)
+                                s._coarse],
+                        outputs=[self.tmp, s._body_contact], device=dev)
             self.launch(_copy_back, dim=s._n, inputs=[self.tmp, self.y], device=dev)
         self.launch(_write_current, dim=s._n, inputs=[self.y, e.scal, e.y_buf], device=dev)
 
@@ -225,8 +236,8 @@ class _Finalize(Effect):
         self.launch(kernels.finalize, dim=s._n,
                     inputs=[e.y_buf, e.scal, s._x_n, s._y_star, s._active, s._collide, s.model.particle_inv_mass,
                             s._radius, s._fric, s._world, s._shapes, s._eps, s._timer, s.config.drag, s._body,
-                            s._track_touch, s._couple, s.model.particle_mass, s.model.body_mass],
-                    outputs=[ctx.x, ctx.v, s._stats, s._body_touch, s._impulse], device=s.device)
+                            s._couple, s.model.particle_mass, s.model.body_mass],
+                    outputs=[ctx.x, ctx.v, s._stats, s._impulse], device=s.device)
 
 
 class _Plasticity(Effect):
@@ -457,13 +468,14 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         """Anderson acceleration of the local/global iteration (Walker & Ni 2011; Peng et al. 2018 for projective
         dynamics) with this many previous iterates, 1..6 (0: off; replaces the Chebyshev weights). For stiff,
         slender, quasi-static bodies, where the plain iteration contracts by ~1 - c (t/L)^2 per iteration."""
-        conserve_momentum: bool = False
-        """Jacobi solvers: after the iterations, shift each free body (no kinematic or attached particle) that
-        touched nothing in the last substep so that its linear momentum is what an exact solve gives (truncated
-        Jacobi sweeps do not conserve it: measured 8.7e-2 of a free body's momentum scale in 20 steps of 5
-        sweeps, 7.4e-6 with this on). Off by default: a body that bounces in and out of contact gets shifted on
-        its free substeps, which kept a stiff block on a soft one from settling (measured 0.037 m/s after 4 s,
-        tests/stability). Angular momentum is not restored."""
+        conserve_momentum: bool = True
+        """Jacobi solvers: after every sweep, a coarse (two-level) correction shifts each free body (no kinematic or
+        attached particle) so that its translational residual - inertia, external forces and its contact
+        constraints - vanishes, as an exact solve's does. The rigid translation is the Jacobi iteration's slowest
+        mode: without the correction a free-falling stiff block (E = 2e5 Pa, 2 cm spacing, 1/60 s) fell at 7 % of g
+        with the default 20 sweeps, and fluid forces on a floating body were applied at a few per cent (measured,
+        2026-12-15; a free body's momentum drifted 8.7e-2 of its scale in 20 steps of 5 sweeps, 7.4e-6 with it).
+        Cost: two kernels per sweep with one atomic per particle into its body's sums. Off: the earlier behaviour."""
         contact_weight: float = 10.0
         """Weight of a contact constraint relative to the particle's own diagonal in the global step (larger:
         harder contact, slower Jacobi convergence). Non-penetration is enforced exactly after the solve."""
@@ -672,12 +684,14 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                 free[bid] = 0
         self._any_free_body = bool(np.any(free[np.unique(body[pd])] == 1))
         # per-body momentum restoration buffers only when it runs (Jacobi solvers, option on, a free body)
-        self._track_touch = int(cfg.conserve_momentum and not cfg.solver.startswith("cg") and self._any_free_body)
-        nb = nbody if self._track_touch else 1
+        self._coarse = int(cfg.conserve_momentum and not cfg.solver.startswith("cg") and self._any_free_body)
+        nb = nbody if self._coarse else 1
         self._body_free = wp.array(free[:nb], dtype=wp.int32, device=dev)
         self._body_mass = wp.array(np.maximum(bmass[:nb], 1e-30).astype(np.float32), dtype=float, device=dev)
         self._body_sum = wp.zeros(nb, dtype=wp.vec3, device=dev)
-        self._body_touch = wp.zeros(nb, dtype=wp.int32, device=dev)
+        self._body_den = wp.zeros(nb, dtype=float, device=dev)
+        self._coarse_skip = wp.zeros(nb, dtype=wp.int32, device=dev)
+        self._body_contact = wp.zeros(nb, dtype=wp.int32, device=dev)
         if np.any(ns.attach_body.numpy()[pd] >= max(model.body_count, 0)):
             raise ValueError("SolverProjectivePeridynamics: a particle is attached to a body index the model lacks")
         radius = model.particle_radius.numpy()
@@ -885,7 +899,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self.model.particle_mass.assign(new_mass.astype(np.float32))
         self.model.particle_inv_mass.assign(
             np.where(new_mass > 0.0, 1.0 / np.maximum(new_mass, 1e-30), 0.0).astype(np.float32))
-        if self._track_touch:
+        if self._coarse:
             nb = self._body_mass.shape[0]
             bm = np.bincount(self._pd_body[pd], weights=new_mass[pd], minlength=nb)[:nb]
             self._body_mass.assign(np.maximum(bm, 1e-30).astype(np.float32))

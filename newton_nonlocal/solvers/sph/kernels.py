@@ -51,6 +51,21 @@ class Prototype:
     eps: float  # finite-difference step for shape normals [m]
 
 
+@wp.struct
+class SolidSamples:
+    """The model's other particles (peridynamic bodies, Newton cloth) seen by the fluid as moving solid samples
+    (effect ``particle_solids``): per fluid particle the list of solid samples within the support
+    (``nbr[start[i] : start[i] + n[i]]``), each weighted by its sampling volume over the fluid's, ``psi_j =
+    (2 r_j / dx)^dim``. ``count = 0``: none (one-element placeholders)."""
+
+    count: int
+    nbr: wp.array[wp.int32]
+    start: wp.array[wp.int32]
+    n: wp.array[wp.int32]
+    psi: wp.array[float]
+    radius: wp.array[float]
+
+
 @wp.kernel
 def init_frame(dt: float, timer: wp.array[float], counters: wp.array[wp.int32]):
     """timer = [remaining, dt_substep, frame dt]; counters = [substeps taken]."""
@@ -239,6 +254,7 @@ def compute_weights(
     mat_density: wp.array[float],
     shapes: ShapeSet,
     proto: Prototype,
+    solids: SolidSamples,
     # outputs
     alpha_hat: wp.array[float],
     a_air: wp.array[float],
@@ -246,7 +262,8 @@ def compute_weights(
     density: wp.array[float],
     stats: wp.array[float],
 ):
-    """alpha_hat, air-Dirichlet coefficient a_i, b_i = 1/(rho alpha_hat) and the density estimate."""
+    """alpha_hat, air-Dirichlet coefficient a_i, b_i = 1/(rho alpha_hat) and the density estimate. Solid samples
+    fill the neighbourhood like fluid (weighted by psi): they are neither air nor free space."""
     i = wp.tid()
     if active[i] == 0:
         alpha_hat[i] = proto.alpha0
@@ -263,6 +280,13 @@ def compute_weights(
         w = pair_weight(r, proto.h, proto.dim)
         alpha_b += w
         A_b += w / (r * r)
+    if solids.count > 0:
+        for k in range(solids.n[i]):
+            j = solids.nbr[solids.start[i] + k]
+            r = wp.max(wp.length(x[j] - xi), 1.0e-3 * proto.dx)
+            w = solids.psi[j] * pair_weight(r, proto.h, proto.dim)
+            alpha_b += w
+            A_b += w / (r * r)
     alpha_s, A_s = _wall_sums(shapes, xi, world[i], proto)
     ah = wp.max(proto.alpha0, alpha_b)
     alpha_hat[i] = ah
@@ -331,6 +355,7 @@ def compute_rhs(
     warm_start: float,
     air_pressure: wp.array[float],
     has_air_pressure: int,
+    solids: SolidSamples,
     timer: wp.array[float],
     # outputs
     rhs: wp.array[float],
@@ -365,6 +390,16 @@ def compute_rhs(
         S_b += w / (r * r) * d
         A_b += w / (r * r)
     ah = alpha_hat[i]
+    if solids.count > 0:
+        # solid samples are ghosts like the walls' (flux 2 (v_s - v_i) . d w / r^2, no pressure unknown)
+        for k in range(solids.n[i]):
+            j = solids.nbr[solids.start[i] + k]
+            d = x[j] - xi
+            r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
+            w = solids.psi[j] * pair_weight(r, proto.h, proto.dim)
+            div += 2.0 * wp.dot(v_star[j] - vi, d) * w / (ah * r * r)
+            S_b += w / (r * r) * d
+            A_b += w / (r * r)
     wi = world[i]
     if shapes.count > 0:
         T = solid_gradient_sum(shapes, proto, xi, wi, S_b, A_b, a_air[i])
@@ -484,6 +519,7 @@ def apply_pressure(
     air_pressure: wp.array[float],
     has_air_pressure: int,
     plane_axis: int,
+    solids: SolidSamples,
     timer: wp.array[float],
     # outputs
     v: wp.array[wp.vec3],
@@ -518,6 +554,12 @@ def apply_pressure(
         grad += (s[j] - si) * w / (r * r) * d
         S_b += w / (r * r) * d
         M_b += (w / (r * r)) * wp.outer(d, d)
+    if solids.count > 0:  # the solid samples fill part of the neighbourhood: they tell where the air is not
+        for k in range(solids.n[i]):
+            j = solids.nbr[solids.start[i] + k]
+            d = x[j] - xi
+            r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
+            S_b += solids.psi[j] * pair_weight(r, proto.h, proto.dim) / (r * r) * d
     vi = v_star[i]
     ah = alpha_hat[i]
     M, S_a = pressure_moment(shapes, proto, xi, world[i], S_b, M_b, a_air[i], plane_axis)
@@ -656,6 +698,7 @@ def redistribution_shift(
     a_air: wp.array[float],
     strength: float,
     plane_axis: int,
+    solids: SolidSamples,
     shift: wp.array[wp.vec3],
 ):
     """Position-based particle redistribution (thesis remark after fig. 22; Xu et al. 2009 / Lind et al. 2012
@@ -675,6 +718,12 @@ def redistribution_shift(
         d = x[j] - xi
         r = wp.length(d)
         S += pair_weight(r, proto.h, proto.dim) / (r * r) * d
+    if solids.count > 0:  # solid samples fill the neighbourhood like fluid
+        for k in range(solids.n[i]):
+            j = solids.nbr[solids.start[i] + k]
+            d = x[j] - xi
+            r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
+            S += solids.psi[j] * pair_weight(r, proto.h, proto.dim) / (r * r) * d
     S += wall_gradient_sum(shapes, proto, xi, world[i])
     dxi = -strength * S / proto.A0
     if a_air[i] > 1.0e-3 * proto.A0:
@@ -747,6 +796,103 @@ def advect_and_collide(
         wp.atomic_add(stats, 6, 1.0)
     x[i] = x1
     v[i] = vi
+
+
+@wp.kernel
+def solid_sample_reaction(
+    x: wp.array[wp.vec3],
+    active: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    material: wp.array[wp.int32],
+    mat_density: wp.array[float],
+    gravity: wp.array[wp.vec3],
+    pressure: wp.array[float],
+    solids: SolidSamples,
+    proto: Prototype,
+    area_scale: float,
+    timer: wp.array[float],
+    reaction: wp.array[wp.vec3],
+):
+    """The fluid's pressure push on the solid samples over this substep [N s]: particle ``i`` pushes sample ``j``
+    along ``d_ij`` (from ``i`` to ``j``) with its pressure extrapolated hydrostatically to the sample's surface
+    along the pair, ``p_w = p_i + rho0 (r - r_j) (g . d_ij) / r`` (as the rigid bodies' wall pressure, Adami et al.
+    2012; extrapolating along the interface normal instead was exact on flat faces but the edges gave +10.8 % /
+    +6.4 % buoyancy at 5 / 10 spacings, against -8.2 % / -4.4 % this way, measured), times the area ``a_ij = area_scale psi_j w_ij r / r^2`` (``area_scale = dx^(dim-1) / G``, ``G`` the
+    same sum over the fluid layers above a planar lattice of samples, so a planar interface's areas add up to its
+    area)."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    p = pressure[i]
+    if p == 0.0:
+        return
+    xi = x[i]
+    g = gravity[wp.max(world[i], 0)]
+    rho0 = mat_density[material[i]]
+    c = area_scale * timer[1]
+    for k in range(solids.n[i]):
+        j = solids.nbr[solids.start[i] + k]
+        d = x[j] - xi
+        r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
+        pw = p + rho0 * wp.max(r - solids.radius[j], 0.0) * wp.dot(g, d) / r
+        wp.atomic_add(reaction, j, (c * pw * solids.psi[j] * pair_weight(r, proto.h, proto.dim) / (r * r)) * d)
+
+
+@wp.kernel
+def collide_solid_samples(
+    active: wp.array[wp.int32],
+    mass: wp.array[float],
+    solids: SolidSamples,
+    clearance: float,
+    v_all: wp.array[wp.vec3],
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    reaction: wp.array[wp.vec3],
+):
+    """Keep each fluid particle ``clearance + r_j`` [m] from the centre of every solid sample in its list and remove
+    its approaching velocity relative to the sample (free slip); the removed momentum goes to the sample
+    (``reaction`` [N s]), so the contact conserves momentum."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    xi = x[i]
+    vi = v[i]
+    for k in range(solids.n[i]):
+        j = solids.nbr[solids.start[i] + k]
+        d = xi - x[j]
+        r = wp.length(d)
+        rmin = clearance + solids.radius[j]
+        if r < rmin and r > 1.0e-9:
+            n = d / r
+            xi = xi + (rmin - r) * n
+            vn = wp.dot(vi - v_all[j], n)
+            if vn < 0.0:
+                vi = vi - vn * n
+                wp.atomic_add(reaction, j, (mass[i] * vn) * n)
+    x[i] = xi
+    v[i] = vi
+
+
+@wp.kernel
+def nearest_distance(x: wp.array[wp.vec3], active: wp.array[wp.int32], nbr: wp.array[wp.int32],
+                     nbr_n: wp.array[wp.int32], nbr_start: wp.array[wp.int32], out: wp.array[float]):
+    """Distance [m] from each active particle to its nearest listed neighbour (0: none listed)."""
+    i = wp.tid()
+    out[i] = 0.0
+    if active[i] == 0:
+        return
+    best = float(1.0e30)
+    for k in range(nbr_n[i]):
+        best = wp.min(best, wp.length(x[nbr[nbr_start[i] + k]] - x[i]))
+    if nbr_n[i] > 0:
+        out[i] = best
+
+
+@wp.kernel
+def add_particle_reaction(reaction: wp.array[wp.vec3], timer: wp.array[float], particle_f: wp.array[wp.vec3]):
+    """``particle_f += reaction / frame dt``: the step's impulse on each solid sample as a mean force [N]."""
+    i = wp.tid()
+    particle_f[i] = particle_f[i] + reaction[i] / timer[2]
 
 
 @wp.kernel

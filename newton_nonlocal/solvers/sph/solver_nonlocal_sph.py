@@ -14,6 +14,7 @@ from newton.solvers import SolverBase
 from newton.solvers.experimental.coupled import CouplingInterface
 
 from ...core.boundary import build_shape_set, prototype_tables, touches_dynamic_body
+from ...core.kernels import pair_weight_np
 from ...core.effects import Effect, Pipeline, solver_memory
 from ...core.neighbors import NeighborList
 from ...core.pcg import PCG
@@ -177,6 +178,89 @@ class _SurfaceTension(Effect):
                         outputs=[s._v_star], device=dev)
 
 
+class _ParticleSolids(Effect):
+    """The model's other particles (peridynamic bodies, Newton cloth: every active particle that is not a fluid
+    particle and collides) as moving solid samples of the fluid (``Config.particle_coupling``; docs/sph.md,
+    "Particles of other solvers"). Each substep, before anything reads the neighbourhoods, the samples within the
+    support of each fluid particle are listed (a second neighbour list: grid over the samples, queried by the fluid).
+    The samples fill the neighbourhood like fluid, weighted by their sampling volume ``psi = (2 r / dx)^3`` (``r``:
+    half the distance to the nearest fellow sample at set-up, at least the particle radius: a cloth closes the gaps
+    of its grid; no false free surface beside a body), enter the divergence as ghosts moving with their own velocity (like the
+    walls, no pressure unknown), and the fluid keeps ``boundary_clearance`` spacings plus the sample's radius from
+    their centres (free slip). The reaction - the pressure push on each sample and the momentum the contact removes -
+    is summed over the step and handed over by :meth:`SolverNonlocalSPH.collect_particle_forces` (lagged: the other
+    solver applies it in its next step). Arrays: the sample list pool (``Config.max_solid_neighbors`` entries per
+    particle), a weight and a force per particle.
+    """
+
+    name = "particle_solids"
+
+    def __init__(self, solver, mask: np.ndarray):
+        super().__init__(solver)
+        n, dev, cfg = solver._n, solver.device, solver.config
+        dx, dim = solver.spacing, cfg.dimension
+        self.mask = wp.array(mask.astype(np.int32), dtype=wp.int32, device=dev)
+        self.neighbors = NeighborList(n, cfg.max_solid_neighbors, dev)
+        # each sample stands for the cell of its own lattice: half the distance to its nearest fellow sample (a cloth
+        # particle's radius is its thickness; as a wall of samples it must close the gaps of its grid), at least its
+        # radius
+        near = NeighborList(n, 32, dev)
+        near.build(solver.model.particle_q, self.mask, solver._world, 2.0 * dx)
+        nd = wp.zeros(n, dtype=float, device=dev)
+        wp.launch(kernels.nearest_distance, dim=n, inputs=[solver.model.particle_q, self.mask, near.nbr, near.n,
+                                                            near.start], outputs=[nd], device=dev)
+        radius = np.maximum(solver.model.particle_radius.numpy(), 0.5 * nd.numpy())
+        self.sample_radius = wp.array(np.where(mask, radius, 0.0).astype(np.float32), dtype=float, device=dev)
+        psi = np.where(mask, (2.0 * radius / dx) ** dim, 0.0)
+        st = kernels.SolidSamples()
+        st.count = int(np.count_nonzero(mask))
+        st.nbr, st.start, st.n = self.neighbors.nbr, self.neighbors.start, self.neighbors.n
+        st.psi = wp.array(psi.astype(np.float32), dtype=float, device=dev)
+        st.radius = self.sample_radius
+        self.samples = st
+        self.reaction = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.area_scale = dx ** (dim - 1) / self._planar_sum(dx, solver.h, dim)
+
+    @staticmethod
+    def _planar_sum(dx: float, h: float, dim: int) -> float:
+        """G: the normal pair sums ``sum_j w_ij (d_ij . n) / r_ij^2`` of one column of fluid lattice layers
+        (heights dx, 2 dx, ...) over a half-space of samples (heights 0, -dx, ...), same spacing."""
+        m = int(math.ceil(h / dx)) + 1
+        g = np.arange(-m, m + 1) * dx
+        if dim == 3:
+            X, Y, Z = np.meshgrid(g, g, -np.arange(0, m + 1) * dx, indexing="ij")
+        else:
+            X, Z = np.meshgrid(g, -np.arange(0, m + 1) * dx, indexing="ij")
+            Y = np.zeros_like(X)
+        pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+        total = 0.0
+        for k in range(1, m + 1):
+            d = pts - np.array([0.0, 0.0, k * dx])
+            r = np.linalg.norm(d, axis=1)
+            w = pair_weight_np(r, h, dim)
+            total += float(np.sum(w / r**2 * -d[:, 2]))
+        return total
+
+    def apply(self, ctx):
+        s = self.solver
+        self.neighbors.build(ctx.x, self.mask, s._world, s.h, launch=s.pipeline.launcher(self.name), query=s._active)
+
+    def react(self, ctx):
+        """After the pressure solve: the pressure push on the samples."""
+        s = self.solver
+        self.launch(kernels.solid_sample_reaction, dim=s._n,
+                    inputs=[ctx.x, s._active, s._world, s._material, s._mat_density, s.model.gravity, s._pressure,
+                            self.samples, s._proto, self.area_scale, s._timer],
+                    outputs=[self.reaction], device=s.device)
+
+    def collide(self, ctx):
+        """After the advection: keep the fluid out of the samples."""
+        s = self.solver
+        self.launch(kernels.collide_solid_samples, dim=s._n,
+                    inputs=[s._active, s._mass, self.samples, s._clearance, ctx.v],
+                    outputs=[ctx.x, ctx.v, self.reaction], device=s.device)
+
+
 class _Pressure(Effect):
     """Variational pressure projection (eq. 79-94), matrix-free Jacobi-preconditioned CG (:class:`~newton_nonlocal.core.pcg.PCG`, always on)."""
 
@@ -225,7 +309,7 @@ class _Pressure(Effect):
             kernels.compute_weights,
             dim=s._n,
             inputs=[ctx.x, nl.nbr, nl.n, nl.start, s._active, s._world, s._material, s._mat_density, s._shapes,
-                    s._proto],
+                    s._proto, s._samples],
             outputs=[self.alpha_hat, self.a_air, self.b_inv, s._density, s._stats],
             device=s.device,
         )
@@ -246,7 +330,7 @@ class _Pressure(Effect):
             inputs=[ctx.x, s._v_star, nl.nbr, nl.n, nl.start, s._active, s._world, s._material, s._mat_density,
                     s._shapes, s._proto, self.alpha_hat, self.a_air, self.b_inv, s._density, s._pressure,
                     s._density_feedback, float(s.config.warm_start), self.air_pressure, self.has_air_pressure,
-                    s._timer],
+                    s._samples, s._timer],
             outputs=[self.rhs, self.diag_inv, self.s],
             device=dev,
         )
@@ -265,10 +349,13 @@ class _Pressure(Effect):
             dim=s._n,
             inputs=[ctx.x, s._v_star, nl.nbr, nl.n, nl.start, s._active, s._world, s._shapes, s._proto,
                     self.alpha_hat, self.a_air, self.b_inv, self.s, self.air_pressure, self.has_air_pressure,
-                    s._plane_axis, s._timer],
+                    s._plane_axis, s._samples, s._timer],
             outputs=[ctx.v, s._pressure],
             device=dev,
         )
+        ps = s.pipeline.get("particle_solids")
+        if ps is not None:
+            ps.react(ctx)
 
 
 class _BodyReaction(Effect):
@@ -451,6 +538,9 @@ class _Advect(Effect):
             outputs=[ctx.x, ctx.v, s._stats],
             device=s.device,
         )
+        ps = s.pipeline.get("particle_solids")
+        if ps is not None:
+            ps.collide(ctx)
 
 
 class _Redistribution(Effect):
@@ -469,7 +559,7 @@ class _Redistribution(Effect):
         pr = s.pipeline.get("pressure")
         self.launch(kernels.redistribution_shift, dim=s._n,
                     inputs=[ctx.x, nl.nbr, nl.n, nl.start, s._active, s._world, s._shapes, s._proto, pr.a_air,
-                            float(s.config.redistribution), s._plane_axis],
+                            float(s.config.redistribution), s._plane_axis, s._samples],
                     outputs=[self.shift], device=s.device)
         self.launch(kernels.apply_shift, dim=s._n,
                     inputs=[s._active, s._world, s._shapes, s._proto, s._clearance, self.shift],
@@ -610,6 +700,13 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         at its start-of-step twist, at the pose of the end of each substep; ``"hold"``: at its start-of-step pose
         (with its twist as the wall velocity), which let light free bodies be kicked out (measured, docs/sph.md,
         "Two-way coupling")."""
+        particle_coupling: bool = True
+        """See the model's other particles (peridynamic bodies, Newton cloth: active, colliding particles that are not
+        fluid) as moving solid samples and push them back (effect ``particle_solids``; the reaction is handed over by
+        :meth:`SolverNonlocalSPH.collect_particle_forces`). 3D only. Off: the fluid ignores them."""
+        max_solid_neighbors: int = 16
+        """Pool capacity of the solid-sample lists, as the largest *mean* count per model particle (a fluid particle
+        beside a body sees up to ~24 samples of its own spacing; most see none)."""
         max_neighbors: int | None = None
         """Neighbour pool capacity, as the largest *mean* neighbour count per particle (default 48 in 3D, 18 in
         2D: 1.5x the 32 / 12 lattice neighbours at the default support_ratio 2.2, scaled by (support_ratio / 2.2)^dim
@@ -663,6 +760,8 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
                 bad("body_motion", "must be 'hold' or 'advance'")
             if not (0.0 <= self.redistribution <= 1.0):
                 bad("redistribution", "must be in [0, 1] (0 switches it off)")
+            if self.max_solid_neighbors < 1:
+                bad("max_solid_neighbors", "must be >= 1")
             if self.max_neighbors is not None and self.max_neighbors < 4:
                 bad("max_neighbors", "must be >= 4")
 
@@ -810,6 +909,23 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
             self._mass, self._inv_mass = mix.mass, mix.inv_mass
             self._mix_rate = mix.rate
         self.pipeline.add(_Forces(self))
+        self._samples = kernels.SolidSamples()
+        self._samples.count = 0
+        one_i = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._samples.nbr, self._samples.start, self._samples.n = one_i, one_i, one_i
+        self._samples.psi = self._samples.radius = wp.zeros(1, dtype=float, device=dev)
+        others = (flags & 1 != 0) & (material < 0)
+        pd_ns = getattr(model, "pd", None)
+        if pd_ns is not None and hasattr(pd_ns, "collide") and n:
+            others &= pd_ns.collide.numpy() != 0
+        if cfg.particle_coupling and np.any(others):
+            if cfg.dimension != 3:
+                raise ValueError(
+                    f"SolverNonlocalSPH: the model has {int(np.count_nonzero(others))} non-fluid particles (e.g. "
+                    f"particle {int(np.where(others)[0][0])}) and particle coupling needs dimension=3; set "
+                    "Config.particle_coupling = False to let a 2D fluid ignore them")
+            ps = self.pipeline.add(_ParticleSolids(self, others))
+            self._samples = ps.samples
         if np.any(mat_visc[used] > 0.0):
             self.pipeline.add(_Viscosity(self))
         st = self.pipeline.add(_SurfaceTension(self, mat_sigma, mat_density)) if self._st_max > 0.0 else None
@@ -842,6 +958,21 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
             raise ValueError("SolverNonlocalSPH.notify_model_changed: changing fluid materials at run time is not "
                              "supported yet (the effects and their arrays follow the materials the solver was made "
                              "with); make a new SolverNonlocalSPH from the model")
+
+    def collect_particle_forces(self, particle_f: wp.array | None = None) -> wp.array | None:
+        """The fluid's push on the model's other particles (peridynamic bodies, Newton cloth) over the last
+        :meth:`step`, as a mean force [N] per particle (``(particle_count,)`` vec3; fluid particles get none): added
+        into ``particle_f`` (e.g. ``state.particle_f`` before the other solver's step, which applies it) and
+        returned. Lagged like :meth:`collect_body_wrenches`; device-side (capturable). Returns None when the
+        ``particle_solids`` effect does not run."""
+        ps = self.pipeline.get("particle_solids")
+        if ps is None:
+            return None
+        if particle_f is None:
+            particle_f = wp.zeros(self._n, dtype=wp.vec3, device=self.device)
+        wp.launch(kernels.add_particle_reaction, dim=self._n, inputs=[ps.reaction, self._timer],
+                  outputs=[particle_f], device=self.device)
+        return particle_f
 
     def collect_body_wrenches(self, body_f: wp.array | None = None) -> wp.array | None:
         """The fluid's push on each dynamic body over the last :meth:`step`, as a wrench [N, N m] (world frame,
@@ -997,6 +1128,10 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         self._bind_bodies(state_in.body_q, state_in.body_qd)
         self._stats.zero_()
         self.neighbors.overflow.zero_()
+        ps = self.pipeline.get("particle_solids")
+        if ps is not None:
+            ps.reaction.zero_()
+            ps.neighbors.overflow.zero_()
         eff = self.pipeline.get("body_reaction")
         if eff is not None:
             eff.impulse.zero_()
