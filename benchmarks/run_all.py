@@ -25,6 +25,9 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
     ``wave_damping`` (``docs/data/capillary_waves.csv``, ``docs/img/capillary_waves.png``);
 4h. ``viscoelastic_cost.py``: the Maxwell fluid's relaxation against its closed form for five substeps
     (``docs/data/viscoelastic_cost.csv``, ``docs/img/viscoelastic_cost.png``);
+4i. ``particle_coupling.py --docs``: the fluid's Archimedes push on a peridynamic block against the spacing, and
+    its cost beside a Newton box of the same size (``docs/data/particle_coupling.csv``,
+    ``docs/img/particle_coupling.png``);
 5. ``peers_side_by_side.py --case A``: SPlisHSPlasH DFSPH at the same set-up (skipped, and said so, when
    ``pysplishsplash`` is not installed);
 5b. ``surface_tension_peers.py --docs``: a 3D drop with our surface tension beside SPlisHSPlasH's (skipped
@@ -109,6 +112,8 @@ def run_studies(out: Path) -> list[str]:
     shutil.copy(out / "viscoelastic_cost.csv", DATA / "viscoelastic_cost.csv")
     shutil.copy(out / "viscoelastic_cost.png", IMG / "viscoelastic_cost.png")
     log.append(f"viscoelastic_cost.py: {w:.0f} s")
+    w = _run("particle_coupling.py", ["--docs"], out)
+    log.append(f"particle_coupling.py --docs: {w:.0f} s")
     if importlib.util.find_spec("pysplishsplash") is not None:
         w = _run("peers_side_by_side.py", ["--case", "A"], out)
         log.append(f"peers_side_by_side.py --case A: {w:.0f} s")
@@ -298,6 +303,22 @@ def compose(log: list[str]) -> Path:
         flags = pareto([(e, c) for _, e, c in pts])
         for (name, e, c), p in zip(pts, flags):
             lines.append(f"| {name} | {100 * e:.2f} % | {c:.0f} s | {'**P**' if p else ''} |")
+    if (DATA / "particle_coupling.csv").exists():
+        rows = _rows(DATA / "particle_coupling.csv")
+        pts = [(f"{r['cells_across']} spacings across", abs(float(r["push_over_rho_g_V"]) - 1.0),
+                float(r["ms_per_substep_particles"]),
+                float(r["cost_ratio"])) for r in rows]
+        lines += ["", "## SolverNonlocalSPH: fluid on peridynamic particles (effect `particle_solids`)", "",
+                  "Error: |push / rho g V - 1| of the fluid on a pinned peridynamic 0.1 m cube under water after one "
+                  "tight projection (Archimedes; `benchmarks/particle_coupling.py`, the set-up of "
+                  "`tests/unit/test_fluid_particle_coupling.py`). The knob is the spacing (fluid and block alike). "
+                  "Cost: ms per substep of the resting tank with the default solver; the ratio is against the same "
+                  "tank with a static Newton box (SDF boundary) in place of the block. **P** marks the Pareto front.",
+                  "", "![particle coupling accuracy vs cost](img/particle_coupling.png)", "",
+                  "| setting | error | ms / substep | vs SDF box | Pareto |", "|---|---|---|---|---|"]
+        flags = pareto([(e, c) for _, e, c, _ in pts])
+        for (name, e, c, ratio), p in zip(pts, flags):
+            lines.append(f"| {name} | {100 * e:.1f} % | {c:.1f} | {ratio:.2f} | {'**P**' if p else ''} |")
     if (DATA / "coupling_cost.csv").exists():
         rows = _rows(DATA / "coupling_cost.csv")
         pts = [(f"{float(r['steps_per_s']):.0f} steps/s", float(r["rest_wrench_error"]), float(r["wall_s_per_sim_s"]),

@@ -20,6 +20,7 @@ from .authoring import (
     elastic_material_row,
     pin_particles,
 )
+from .coupling import ParticleMirror
 from .materials import (
     CLOTH,
     RUBBER,
@@ -38,6 +39,7 @@ __version__ = "0.1.0"
 __all__ = [
     "CLOTH",
     "PARTICLE_MATERIALS",
+    "ParticleMirror",
     "RUBBER",
     "SAND",
     "WATER",

@@ -225,3 +225,88 @@ def test_particle_solids_run_only_when_the_model_has_other_particles():
     mask = s.pipeline.get("particle_solids").mask.numpy()
     collide = m.pd.collide.numpy()
     assert np.all(mask[rod] == (collide[rod] != 0)) and np.any(collide[rod] == 0)
+
+
+def test_particle_mirror_copies_states_and_returns_the_push():
+    """:class:`newton_nonlocal.coupling.ParticleMirror`: kinematic copies of another model's particles follow its
+    state (pull) and the fluid's push on them lands on the right particles of the other state (push)."""
+    import warp as wp
+
+    from newton_nonlocal.coupling import ParticleMirror
+
+    ob = newton.ModelBuilder()
+    for k in range(3):
+        ob.add_particle(wp.vec3(0.3 + 0.02 * k, 0.05, 0.05), wp.vec3(0.0), 1.0, radius=0.01)
+    other = ob.finalize("cpu")
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    nn.add_fluid_box(b, lower=(0.0, 0.0, 0.0), upper=(0.1, 0.1, 0.1), spacing=0.02, material=WATER,
+                     velocity=(1.0, 0.0, 0.0))
+    mirror = ParticleMirror.add(b, other, indices=[2, 0])
+    m = b.finalize("cpu")
+    assert np.all(m.particle_mass.numpy()[mirror.target_indices] == 0.0)
+    sph = nn.SolverNonlocalSPH(m)
+    assert "particle_solids" in sph.active_effects
+    os_, fs = other.state(), m.state()
+    q = os_.particle_q.numpy()
+    q[:, 0] -= 0.17  # move the other particles in front of the blob
+    os_.particle_q.assign(q)
+    os_.particle_qd.assign(np.tile([0.0, 0.0, 0.5], (3, 1)).astype(np.float32))
+    mirror.pull(os_, fs)
+    np.testing.assert_allclose(fs.particle_q.numpy()[mirror.target_indices], q[[2, 0]], atol=1e-7)
+    np.testing.assert_allclose(fs.particle_qd.numpy()[mirror.target_indices, 2], 0.5)
+    for _ in range(6):
+        sph.step(fs, fs, None, None, 1.0 / 60.0)
+    os_.particle_f.zero_()
+    mirror.push(sph, os_)
+    f = os_.particle_f.numpy()
+    assert f[1].tolist() == [0.0, 0.0, 0.0]  # not mirrored
+    assert f[0, 0] > 0.0 or f[2, 0] > 0.0  # pushed along the blob's motion
+    with pytest.raises(ValueError, match="no particles to mirror"):
+        ParticleMirror.add(newton.ModelBuilder(), other, indices=[])
+
+
+@pytest.mark.xfail(strict=True, reason="a light Newton cloth (SolverVBD, 0.012 kg) under 0.24 kg of water flaps: the "
+                   "lagged force exchange is the partitioned added-mass instability (sag 1.6 / 0.1 / 1.9 / 0 cm in "
+                   "the first frames, 3-21 fluid particles through, mean push 0.76-0.95 W; measured 2026-12-15); the "
+                   "stiff peridynamic cloth of the test above carries it")
+def test_water_rests_on_a_newton_vbd_cloth():
+    import warp as wp
+
+    from newton_nonlocal.coupling import ParticleMirror
+
+    dx, W, zc, Hw, fps, sub = 0.01, 0.1, 0.1, 0.03, 60, 10
+    cb = newton.ModelBuilder()
+    n = int(round(W / dx))
+    cb.add_cloth_grid(pos=wp.vec3(0.0, 0.0, zc), rot=wp.quat_identity(), vel=wp.vec3(0.0), dim_x=n, dim_y=n,
+                      cell_x=dx, cell_y=dx, mass=1000.0 * 1e-3 * dx * dx, fix_left=True, fix_right=True, fix_top=True,
+                      fix_bottom=True, tri_ke=1e3, tri_ka=1e3, tri_kd=1e-3, edge_ke=1e-2, particle_radius=0.5 * dx)
+    cb.color()
+    cm = cb.finalize("cpu")
+    vbd = newton.solvers.SolverVBD(cm, iterations=10)
+    b = newton.ModelBuilder()
+    mirror = ParticleMirror.add(b, cm)
+    nn.add_fluid_box(b, lower=(0.5 * dx, 0.5 * dx, zc + 0.5 * dx), upper=(W - 0.5 * dx, W - 0.5 * dx, zc + 0.5 * dx + Hw),
+                     spacing=dx, material=WATER)
+    b.add_ground_plane()
+    _tank_walls(b, W, zc, inset=0.5 * dx, t=0.02)
+    m = b.finalize("cpu")
+    sph = nn.SolverNonlocalSPH(m)
+    fs, c0, c1, ctrl = m.state(), cm.state(), cm.state(), cm.control()
+    fluid = sph._active.numpy() == 1
+    weight = sph.fluid_count * 1000.0 * dx**3 * 9.81
+    push, through = [], 0
+    for _ in range(30):
+        mirror.pull(c0, fs)
+        sph.step(fs, fs, None, None, 1.0 / fps)
+        c0.clear_forces()
+        mirror.push(sph, c0)
+        push.append(float(c0.particle_f.numpy()[:, 2].sum()) / weight)
+        f_step = wp.clone(c0.particle_f)
+        for _ in range(sub):
+            vbd.step(c0, c1, ctrl, None, 1.0 / fps / sub)
+            c0, c1 = c1, c0
+            wp.copy(c0.particle_f, f_step)
+        zmin = float(c0.particle_q.numpy()[:, 2].min())
+        through = max(through, int(np.sum(fs.particle_q.numpy()[fluid, 2] < zmin - 0.25 * dx)))
+    assert through == 0, through
+    assert np.mean(push[15:]) == pytest.approx(-1.0, abs=0.05), np.mean(push[15:])
