@@ -14,7 +14,7 @@ import warp as wp
 
 import newton
 
-from .authoring import add_elastic_box, add_fluid_box, add_fluid_sphere, pin_particles
+from .authoring import add_cloth_grid, add_elastic_box, add_fluid_box, add_fluid_sphere, pin_particles
 from .materials import ElasticMaterial, FluidMaterial, PlasticMaterial, ViscoelasticMaterial
 from .solvers.sph.solver_nonlocal_sph import SolverNonlocalSPH
 
@@ -27,6 +27,7 @@ __all__ = [
     "run_drop",
     "dam_break_2d",
     "dam_break_3d",
+    "water_on_cloth",
     "elastica_reference",
     "front_position",
     "hydrostatic_tank_2d",
@@ -418,6 +419,28 @@ def run_lagged(particle_model, rigid_model, frames: int, fps: float, **config):
         lagged_rigid_step(pd, rig, sp, rs, ctrl, w, 1.0 / fps)
         hist.append((rs[0].body_q.numpy()[0].copy(), rs[0].body_qd.numpy()[0].copy(), w.numpy()[0].copy()))
     return pd, sp, hist
+
+
+def water_on_cloth(*, spacing: float = 0.01, size: float = 0.2, column=(0.06, 0.06, 0.08), drop: float = 0.01,
+                   cloth_modulus: float = 1.0e6):
+    """A column of water (``column`` [m], its base ``drop`` above the cloth) falls onto a square peridynamic cloth
+    (``size`` [m], 1 mm thick, E = ``cloth_modulus`` [Pa], edges pinned) 0.1 m above the ground: the fluid's
+    ``particle_solids`` effect and the lagged loop of docs/sph.md. Returns ``(builder, info)`` with the cloth's
+    particle indices in ``info["cloth"]``."""
+    dx = float(spacing)
+    b = newton.ModelBuilder()
+    zc = 0.1
+    cloth = list(add_cloth_grid(b, center=(0.5 * size, 0.5 * size, zc), size=(size, size), spacing=dx, thickness=1e-3,
+                                material=ElasticMaterial(youngs_modulus=cloth_modulus, poisson_ratio=0.3,
+                                                         density=1000.0, damping=0.01, name="cloth")))
+    q = np.array(b.particle_q)[cloth]
+    pin_particles(b, [i for i, p in zip(cloth, q) if min(p[0], p[1], size - p[0], size - p[1]) < 0.6 * dx])
+    cx, cy, cz = column
+    add_fluid_box(b, lower=(0.5 * (size - cx), 0.5 * (size - cy), zc + drop),
+                  upper=(0.5 * (size + cx), 0.5 * (size + cy), zc + drop + cz), spacing=dx,
+                  material=FluidMaterial(density=1000.0, viscosity=1.0e-3, name="water"))
+    b.add_ground_plane()
+    return b, {"cloth": cloth, "spacing": dx, "height": zc, "size": size}
 
 
 def dam_break_3d(*, spacing: float = 0.04, material=WATER_INVISCID, obstacle: bool = True):

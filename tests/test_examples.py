@@ -24,6 +24,7 @@ EXAMPLES = [
     ("example_plate_on_sand.py", ["--num-frames", "120"]),
     ("example_capillary_waves_2d.py", ["--num-frames", "50"]),
     ("example_viscoelastic_slump.py", ["--num-frames", "72"]),
+    ("example_water_on_cloth.py", ["--num-frames", "30"]),
 ]
 
 
