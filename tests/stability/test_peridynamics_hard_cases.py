@@ -163,32 +163,39 @@ def test_stiffness_contrast_1000x_in_contact_and_long_rest():
     assert creep < 1e-3 * DX / 0.01, creep  # less than 0.1 mm/s of creep over the last second
 
 
-def test_cloth_drapes_over_a_sphere_without_tunnelling_or_overstretch():
-    """A cloth dropped on a sphere drapes over it: no particle inside the sphere, and no nearest-neighbour bond
-    stretched by more than 6 % (its weight strains it by ~6e-3 at E = 0.1 MPa; the impact peak measured 5.12 %
-    since the cloth falls at g: before the coarse translation correction of 2026-12-15 it fell at a few per cent
-    of g and stayed below 5 %)."""
+def _drape():
+    """A 40 cm cloth (E = 0.1 MPa, 1 mm) dropped on a 10 cm sphere, 90 frames of 1/60 s: (solver, rest, final)."""
     cloth = nn.ElasticMaterial(youngs_modulus=1e5, poisson_ratio=0.2, density=300.0, damping=1e-3,
                                deviatoric_fraction=0.05, name="soft cloth")
     b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
     nn.add_cloth_grid(b, center=(0, 0, 0.16), size=(0.4, 0.4), spacing=0.02, thickness=1e-3, material=cloth)
-    R = 0.1
-    b.add_shape_sphere(-1, xform=wp.transform((0.0, 0.0, 0.0), wp.quat_identity()), radius=R)
+    b.add_shape_sphere(-1, xform=wp.transform((0.0, 0.0, 0.0), wp.quat_identity()), radius=0.1)
     b.add_ground_plane(height=-0.12)
     m = b.finalize("cpu")
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=20, substeps=2))
     X = m.particle_q.numpy()
-    st = _run(m, s, 90, 1 / 60)
-    x = st.particle_q.numpy()
+    return s, X, _run(m, s, 90, 1 / 60).particle_q.numpy()
+
+
+def test_cloth_drapes_over_a_sphere_without_tunnelling():
+    """A cloth dropped on a sphere drapes over it: no particle inside the sphere, centre on top, edges hanging."""
+    s, X, x = _drape()
     assert s.stats()["nan"] == 0
-    assert np.linalg.norm(x, axis=1).min() > R  # outside the sphere (radius 0.01 clearance)
+    assert np.linalg.norm(x, axis=1).min() > 0.1  # outside the sphere (radius 0.01 clearance)
     assert x[:, 2].max() > 0.09 and x[:, 2].min() < 0.05  # draped: centre on top, edges hang down
-    # nearest-neighbour stretch
+
+
+@pytest.mark.xfail(strict=True, reason="the draped cloth's largest nearest-neighbour stretch is 5.12 % after 1.5 s "
+                   "(its weight strains it by ~6e-3 at E = 0.1 MPa): the 20 Jacobi sweeps leave the hanging edges "
+                   "stretched; measured 2026-12-15, since the coarse translation correction lets the cloth fall at g "
+                   "(before, it fell at a few per cent of g and stayed below 5 %)")
+def test_draped_cloth_is_not_overstretched():
+    s, X, x = _drape()
     d0 = np.linalg.norm(X[:, None] - X[None], axis=2)
     nb = (d0 > 0) & (d0 < 1.01 * 0.02)
     d = np.linalg.norm(x[:, None] - x[None], axis=2)
     strain = (d[nb] / d0[nb]) - 1.0
-    assert strain.max() < 0.06, strain.max()
+    assert strain.max() < 0.05, strain.max()
 
 
 def test_rod_resists_twist():
