@@ -4,7 +4,9 @@
 One frame (``1 / fps`` s):
 
 1. the particle solvers step, in order ``sph`` then ``pd``, each only on its own particles, seeing the bodies at
-   their start-of-frame pose as moving solids; each hands back its push on every dynamic body it touches
+   their start-of-frame pose as moving solids (the fluid also sees the peridynamic particles, and its push on them
+   goes into ``state.particle_f`` before ``pd`` steps: effect ``particle_solids``); each hands back its push on
+   every dynamic body it touches
    (``collect_body_wrenches`` of both solvers; explicit and lagged by default; with the fluid's experimental
    implicit coupling the pressure solve already lets the bodies yield);
 2. the rigid solver (``nonlocal:rigidSolver``) advances the bodies on a model that holds no particles (so it never
@@ -95,7 +97,11 @@ class SceneRunner:
             self._rs0, self._rs1 = self._rs1, self._rs0
 
     def _particle_frame(self):
-        for s in self.solvers.values():
+        sph = self.solvers.get("sph")
+        for name, s in self.solvers.items():
+            if name == "pd" and sph is not None:  # the fluid's push on the bodies' particles (lagged)
+                self.state.particle_f.zero_()
+                sph.collect_particle_forces(self.state.particle_f)
             s.step(self.state, self.state, None, None, self.dt)
         if self.rigid_solver is not None:
             self._wrench.zero_()

@@ -541,3 +541,34 @@ def test_viscoelastic_material_from_usd(tmp_path):
     kw.pop("viscosity")
     with pytest.raises(UsdSceneError, match=r"/World/Looks/M: required attribute 'nonlocal:viscosity'"):
         import_usd(_minimal(tmp_path, name="nov.usda", model="viscoelastic", material_kw=kw))
+
+
+def test_fluid_pushes_an_elastic_body_of_the_scene(tmp_path):
+    """A USD scene with water resting on a jelly cube: the runner hands the fluid's push on the jelly's particles
+    to the peridynamic solver (effect ``particle_solids``): after 4 frames the push on the jelly points down, 1.42 x
+    the water's weight as the sheet lands (measured; zero if the runner did not hand it over)."""
+    src = tmp_path / "water_on_jelly.usda"
+    st = _new_stage(src)
+    define_physics_scene(st, fps=60.0, frames=4)
+    water = _water(st)
+    rubber = define_particle_material(st, "/World/Looks/Rubber", "elastic", youngsModulus=2.0e5, poissonsRatio=0.3,
+                                      density=1000.0)
+    _cube_body(st, "/World/Jelly", rubber, (0.0, 0.0, 0.1), 0.2, spacing=0.05)
+    g = np.stack(np.meshgrid(*[np.arange(4) * 0.05] * 2, [0.0], indexing="ij"), -1).reshape(-1, 3)
+    pts = UsdGeom.Points.Define(st, "/World/Puddle")
+    pts.CreatePointsAttr(Vt.Vec3fArray.FromNumpy((g + [-0.075, -0.075, 0.225]).astype(np.float32)))
+    pts.CreateWidthsAttr(Vt.FloatArray([0.05] * len(g)))
+    apply_particle_body(pts.GetPrim(), water)
+    ground = UsdGeom.Plane.Define(st, "/World/Ground")
+    ground.CreateAxisAttr("Z")
+    UsdPhysics.CollisionAPI.Apply(ground.GetPrim())
+    st.GetRootLayer().Save()
+    scene = import_usd(str(src))
+    runner = SceneRunner(scene, "cpu")
+    assert "particle_solids" in runner.effects["sph"]
+    puddle, jelly = scene.bodies if scene.bodies[0].path == "/World/Puddle" else scene.bodies[::-1]
+    for _ in range(4):
+        runner.step()
+    f = runner.state.particle_f.numpy()[jelly.particles.start:jelly.particles.stop]
+    weight = len(g) * 1000.0 * 0.05**3 * 9.81
+    assert f[:, 2].sum() < -0.3 * weight, (f[:, 2].sum(), weight)
