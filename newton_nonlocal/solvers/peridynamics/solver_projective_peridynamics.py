@@ -671,23 +671,21 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self._attach_body = ns.attach_body
         self._attach_offset = ns.attach_offset
         self._has_attach = bool(np.any(ns.attach_body.numpy()[pd] >= 0)) if model.body_count else False
-        # free bodies (no kinematic or attached particle): their momentum is restored after truncated iterations
+        # free bodies (no kinematic or attached particle): the coarse translation correction moves them
         nbody = len(kinds)
         pmass = model.particle_mass.numpy()
         attached = ns.attach_body.numpy() >= 0
         free = np.ones(nbody, np.int32)
-        bmass = np.zeros(nbody, np.float64)
         for bid in np.unique(body[pd]):
             sel = pd & (body == bid)
-            bmass[bid] = float(np.sum(pmass[sel]))
             if np.any(pmass[sel] <= 0.0) or np.any(attached[sel]):
                 free[bid] = 0
         self._any_free_body = bool(np.any(free[np.unique(body[pd])] == 1))
-        # per-body momentum restoration buffers only when it runs (Jacobi solvers, option on, a free body)
+        # per-body buffers of the coarse translation correction, only when it runs (Jacobi solvers, option on, a free
+        # body)
         self._coarse = int(cfg.conserve_momentum and not cfg.solver.startswith("cg") and self._any_free_body)
         nb = nbody if self._coarse else 1
         self._body_free = wp.array(free[:nb], dtype=wp.int32, device=dev)
-        self._body_mass = wp.array(np.maximum(bmass[:nb], 1e-30).astype(np.float32), dtype=float, device=dev)
         self._body_sum = wp.zeros(nb, dtype=wp.vec3, device=dev)
         self._body_den = wp.zeros(nb, dtype=float, device=dev)
         self._coarse_skip = wp.zeros(nb, dtype=wp.int32, device=dev)
@@ -899,10 +897,6 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self.model.particle_mass.assign(new_mass.astype(np.float32))
         self.model.particle_inv_mass.assign(
             np.where(new_mass > 0.0, 1.0 / np.maximum(new_mass, 1e-30), 0.0).astype(np.float32))
-        if self._coarse:
-            nb = self._body_mass.shape[0]
-            bm = np.bincount(self._pd_body[pd], weights=new_mass[pd], minlength=nb)[:nb]
-            self._body_mass.assign(np.maximum(bm, 1e-30).astype(np.float32))
         if np.any(plastic_p | visco_p) and not self._plastic:
             self._dp = wp.array(dp.astype(np.float32), dtype=wp.vec4, device=dev)
             self._fp = wp.array(np.tile(np.eye(3, dtype=np.float32), (n, 1, 1)), dtype=wp.mat33, device=dev)
