@@ -175,7 +175,8 @@ def test_momentum_is_conserved_without_external_forces(solver):
     """Internal bond forces are pairwise equal and opposite: a free, spinning, deforming body keeps its linear
     momentum: CG up to its residual (displacement form; measured 2.7e-6 of the momentum scale in 20 steps, it was
     2.5e-2 when solving for absolute positions), truncated Jacobi sweeps through the per-body momentum
-    restoration (measured 7.4e-6; 8.7e-2 without it)."""
+    restoration, now the per-sweep coarse translation correction (measured 9.5e-7; 7.4e-6 with the earlier
+    after-the-loop shift; 8.7e-2 without either)."""
     b = _box(material=nn.ElasticMaterial(youngs_modulus=1e5, poisson_ratio=0.3, density=1000.0, damping=0.01))
     rng = np.random.default_rng(0)
     b.particle_qd = [tuple(v) for v in rng.normal(0.0, 0.2, (len(b.particle_qd), 3))]
