@@ -2,8 +2,9 @@
 """Accuracy and cost of the fluid's particle coupling (effect ``particle_solids``; docs/sph.md, "Particles of other
 solvers").
 
-Scene: a 0.1 m cube 0.15 m deep (centre) in a 0.3 m tank of water at rest. The cube is either a pinned peridynamic
-block (its particles are the fluid's solid samples) or a static Newton box of the same size (the SDF boundary).
+Scene (``newton_nonlocal.scenes.submerged_block``): a 0.1 m cube 0.15 m deep (centre) in a 0.3 m tank of water at
+rest. The cube is either a pinned peridynamic block (its particles are the fluid's solid samples) or a static Newton
+box of the same size (the SDF boundary).
 Per spacing: the fluid's push on the block after one tight projection over rho g V (the Archimedes force; the
 error is the accuracy), and the wall time per substep of the default solver over ``--substeps`` substeps of a
 resting tank for both bodies (the cost). Prints a table, writes ``particle_coupling.json`` / ``.csv`` and
@@ -18,56 +19,29 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
 import warp as wp
 
 from _common import REPO_ROOT, accuracy_cost_plot, machine_info, print_table, write_csv, write_json
 
-L = H = 0.3
-LO, HI = np.array([0.1, 0.1, 0.1]), np.array([0.2, 0.2, 0.2])
-
-
 def build(dx: float, body: str, device: str):
-    import newton
+    from newton_nonlocal.scenes import submerged_block
 
-    import newton_nonlocal as nn
-    from newton_nonlocal.scenes import _wall
-
-    b = newton.ModelBuilder()
-    blk = []
-    if body == "particles":
-        blk = list(nn.add_elastic_box(b, lower=LO, upper=HI, spacing=dx, material=nn.RUBBER))
-        nn.pin_particles(b, blk)
-    else:
-        c = 0.5 * (LO + HI)
-        b.add_shape_box(-1, xform=wp.transform(wp.vec3(*c), wp.quat_identity()), hx=0.05, hy=0.05, hz=0.05,
-                        label="block")
-    g = (np.arange(int(round(L / dx))) + 0.5) * dx
-    gz = (np.arange(int(round(H / dx))) + 0.5) * dx
-    P = np.stack(np.meshgrid(g, g, gz, indexing="ij"), -1).reshape(-1, 3)
-    gap = 0.5 * dx if body == "particles" else 0.0  # samples: one spacing of clearance; a wall: half a spacing
-    inside = np.all((P > LO - gap + 1e-9) & (P < HI + gap - 1e-9), axis=1)
-    nn.add_fluid_particles(b, P[~inside], spacing=dx, material=nn.FluidMaterial(density=1000.0, viscosity=1e-3))
-    b.add_ground_plane()
-    t = 0.05
-    _wall(b, (-t, L / 2, H), (t, L / 2 + t, H), "x0")
-    _wall(b, (L + t, L / 2, H), (t, L / 2 + t, H), "x1")
-    _wall(b, (L / 2, -t, H), (L / 2 + t, t, H), "y0")
-    _wall(b, (L / 2, L + t, H), (L / 2 + t, t, H), "y1")
-    return b.finalize(device), blk
+    b, info = submerged_block(dx, body=body)
+    return b.finalize(device), info
 
 
 def archimedes_ratio(dx: float, device: str) -> float:
     import newton_nonlocal as nn
 
-    m, blk = build(dx, "particles", device)
+    m, info = build(dx, "particles", device)
+    blk = info["block"]
     s = nn.SolverNonlocalSPH(m, nn.SolverNonlocalSPH.Config(density_tolerance=1e-7, max_pressure_iterations=2000,
                                                            density_feedback=0.0, relative_tolerance=0.0))
     st = m.state()
     s.step(st, st, None, None, 1.0e-3)
     f = wp.zeros(m.particle_count, dtype=wp.vec3, device=device)
     s.collect_particle_forces(f)
-    return float(f.numpy()[blk, 2].sum()) / (1000.0 * 9.81 * len(blk) * dx**3)
+    return float(f.numpy()[blk, 2].sum()) / (1000.0 * 9.81 * info["volume"])
 
 
 def cost(dx: float, body: str, substeps: int, device: str) -> dict:

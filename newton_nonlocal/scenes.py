@@ -14,7 +14,8 @@ import warp as wp
 
 import newton
 
-from .authoring import add_cloth_grid, add_elastic_box, add_fluid_box, add_fluid_sphere, pin_particles
+from .authoring import (add_cloth_grid, add_elastic_box, add_fluid_box, add_fluid_particles, add_fluid_sphere,
+                        pin_particles)
 from .materials import ElasticMaterial, FluidMaterial, PlasticMaterial, ViscoelasticMaterial
 from .solvers.sph.solver_nonlocal_sph import SolverNonlocalSPH
 
@@ -28,6 +29,9 @@ __all__ = [
     "dam_break_2d",
     "dam_break_3d",
     "water_on_cloth",
+    "tank_walls",
+    "fluid_around_box",
+    "submerged_block",
     "elastica_reference",
     "front_position",
     "hydrostatic_tank_2d",
@@ -419,6 +423,55 @@ def run_lagged(particle_model, rigid_model, frames: int, fps: float, **config):
         lagged_rigid_step(pd, rig, sp, rs, ctrl, w, 1.0 / fps)
         hist.append((rs[0].body_q.numpy()[0].copy(), rs[0].body_qd.numpy()[0].copy(), w.numpy()[0].copy()))
     return pd, sp, hist
+
+
+def tank_walls(builder, size, height: float, *, inset: float = 0.0, thickness: float = 0.05) -> None:
+    """Four static walls around the square ``[0, size] x [0, size]`` [m] (x-y), ``height`` [m] tall, their inner faces
+    ``inset`` [m] outside it (the floor is the caller's ground plane)."""
+    L, H, t, o = float(size), float(height), float(thickness), float(inset)
+    _wall(builder, (-t - o, L / 2, H), (t, L / 2 + t, H), "wall_x0")
+    _wall(builder, (L + t + o, L / 2, H), (t, L / 2 + t, H), "wall_x1")
+    _wall(builder, (L / 2, -t - o, H), (L / 2 + t, t, H), "wall_y0")
+    _wall(builder, (L / 2, L + t + o, H), (L / 2 + t, t, H), "wall_y1")
+
+
+def fluid_around_box(builder, size: float, depth: float, spacing: float, lower, upper, *, gap: float, material=None):
+    """Fill ``[0, size]^2 x [0, depth]`` [m] with fluid on a cell-centred lattice of ``spacing`` [m], leaving out the box
+    ``[lower, upper]`` grown by ``gap`` [m] (a body's place). Returns the fluid's particle range."""
+    dx = float(spacing)
+    lo, hi = np.asarray(lower, np.float64), np.asarray(upper, np.float64)
+    g = (np.arange(int(round(size / dx))) + 0.5) * dx
+    gz = (np.arange(int(round(depth / dx))) + 0.5) * dx
+    P = np.stack(np.meshgrid(g, g, gz, indexing="ij"), -1).reshape(-1, 3)
+    inside = np.all((P > lo - gap + 1e-9) & (P < hi + gap - 1e-9), axis=1)
+    mat = material if material is not None else FluidMaterial(density=1000.0, viscosity=1.0e-3, name="water")
+    return add_fluid_particles(builder, P[~inside], spacing=dx, material=mat)
+
+
+def submerged_block(spacing: float, *, body: str = "particles", lower=(0.1, 0.1, 0.1), upper=(0.2, 0.2, 0.2),
+                    size: float = 0.3, depth: float = 0.3):
+    """Card 9 b's set-up for the fluid's particle coupling: a box ``[lower, upper]`` [m] under water in a ``size`` x
+    ``size`` tank filled to ``depth``; ``body = "particles"``: a pinned peridynamic block (the fluid's solid samples,
+    one spacing of clearance), ``"shape"``: a static Newton box (the SDF boundary, half a spacing). Returns
+    ``(builder, info)`` with the block's particle indices in ``info["block"]`` (empty for a shape)."""
+    if body not in ("particles", "shape"):
+        raise ValueError(f"submerged_block: body must be 'particles' or 'shape', got {body!r}")
+    dx = float(spacing)
+    lo, hi = np.asarray(lower, np.float64), np.asarray(upper, np.float64)
+    b = newton.ModelBuilder()
+    block = []
+    if body == "particles":
+        block = list(add_elastic_box(b, lower=lo, upper=hi, spacing=dx, material=ElasticMaterial(
+            youngs_modulus=1.0e6, poisson_ratio=0.3, density=1000.0, name="block")))
+        pin_particles(b, block)
+    else:
+        c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        b.add_shape_box(-1, xform=wp.transform(wp.vec3(*c), wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2],
+                        label="block")
+    fluid_around_box(b, size, depth, dx, lo, hi, gap=0.5 * dx if body == "particles" else 0.0)
+    b.add_ground_plane()
+    tank_walls(b, size, depth)
+    return b, {"block": block, "volume": float(np.prod(hi - lo)), "depth": depth, "spacing": dx}
 
 
 def water_on_cloth(*, spacing: float = 0.01, size: float = 0.2, column=(0.06, 0.06, 0.08), drop: float = 0.01,

@@ -18,28 +18,13 @@ import warnings
 
 import numpy as np
 import pytest
+import warp as wp
 
 import newton
 import newton_nonlocal as nn
-from newton_nonlocal.scenes import _wall
+from newton_nonlocal.scenes import fluid_around_box, submerged_block, tank_walls
 
 WATER = nn.FluidMaterial(density=1000.0, viscosity=1.0e-3)
-
-
-def _tank_walls(b, L, H, *, inset=0.0, t=0.05):
-    _wall(b, (-t - inset, L / 2, H), (t, L / 2 + t, H), "x0")
-    _wall(b, (L + t + inset, L / 2, H), (t, L / 2 + t, H), "x1")
-    _wall(b, (L / 2, -t - inset, H), (L / 2 + t, t, H), "y0")
-    _wall(b, (L / 2, L + t + inset, H), (L / 2 + t, t, H), "y1")
-
-
-def _water_around(b, L, H, dx, lo, hi):
-    """Water filling an L x L x H tank on a lattice of dx, minus the box [lo, hi] (one spacing of clearance)."""
-    g = (np.arange(int(round(L / dx))) + 0.5) * dx
-    gz = (np.arange(int(round(H / dx))) + 0.5) * dx
-    P = np.stack(np.meshgrid(g, g, gz, indexing="ij"), -1).reshape(-1, 3)
-    inside = np.all((P > lo - 0.5 * dx + 1e-9) & (P < hi + 0.5 * dx - 1e-9), axis=1)
-    nn.add_fluid_particles(b, P[~inside], spacing=dx, material=WATER)
 
 
 def _coupled_step(sph, other, st, dt):
@@ -50,23 +35,17 @@ def _coupled_step(sph, other, st, dt):
 
 
 def _submerged_push(dx):
-    """Fluid push on a pinned 0.1 m cube (centre 0.13 m deep) in a 0.3 m tank after one tight projection, over
-    rho g V."""
-    L = H = 0.3
-    lo, hi = np.array([0.1, 0.1, 0.08]), np.array([0.2, 0.2, 0.18])
-    b = newton.ModelBuilder()
-    blk = list(nn.add_elastic_box(b, lower=lo, upper=hi, spacing=dx, material=nn.RUBBER))
-    nn.pin_particles(b, blk)
-    _water_around(b, L, H, dx, lo, hi)
-    b.add_ground_plane()
-    _tank_walls(b, L, H)
+    """Fluid push on a pinned 0.1 m cube (centre 0.15 m deep) in a 0.3 m tank after one tight projection, over
+    rho g V (``scenes.submerged_block``, also used by benchmarks/particle_coupling.py)."""
+    b, info = submerged_block(dx)
+    blk, H = info["block"], info["depth"]
     m = b.finalize("cpu")
     s = nn.SolverNonlocalSPH(m, nn.SolverNonlocalSPH.Config(density_tolerance=1e-7, max_pressure_iterations=2000,
                                                            density_feedback=0.0, relative_tolerance=0.0))
     assert "particle_solids" in s.active_effects
     st = m.state()
     s.step(st, st, None, None, 1.0e-3)
-    f = wp_zeros(m)
+    f = wp.zeros(m.particle_count, dtype=wp.vec3, device=m.device)
     s.collect_particle_forces(f)
     F = f.numpy()[blk].sum(0)
     q = st.particle_q.numpy()
@@ -75,13 +54,7 @@ def _submerged_push(dx):
     z = q[fluid, 2]
     near = np.linalg.norm(q[fluid][:, None, :] - q[blk][None, :, :], axis=2).min(1) < 1.5 * dx
     hydro = p[near] / (1000.0 * 9.81 * (H - z[near]))
-    return F[2] / (1000.0 * 9.81 * len(blk) * dx**3), float(np.mean(hydro)), abs(F[0]) + abs(F[1])
-
-
-def wp_zeros(m):
-    import warp as wp
-
-    return wp.zeros(m.particle_count, dtype=wp.vec3, device=m.device)
+    return F[2] / (1000.0 * 9.81 * info["volume"]), float(np.mean(hydro)), abs(F[0]) + abs(F[1])
 
 
 def test_submerged_block_feels_archimedes_converging_with_resolution():
@@ -112,7 +85,7 @@ def test_water_rests_on_a_cloth_with_its_weight_and_does_not_pass_through():
     nn.add_fluid_box(b, lower=(0.5 * dx, 0.5 * dx, zc + 0.5 * dx), upper=(W - 0.5 * dx, W - 0.5 * dx, zc + 0.5 * dx + Hw),
                      spacing=dx, material=WATER)
     b.add_ground_plane()
-    _tank_walls(b, W, zc, inset=0.5 * dx, t=0.02)
+    tank_walls(b, W, zc, inset=0.5 * dx, thickness=0.02)
     m = b.finalize("cpu")
     sph = nn.SolverNonlocalSPH(m)
     pd = nn.SolverProjectivePeridynamics(m)
@@ -145,9 +118,9 @@ def test_light_elastic_block_floats_near_its_draft():
     blk = np.array(list(nn.add_elastic_box(
         b, lower=lo, upper=hi, spacing=dx,
         material=nn.ElasticMaterial(youngs_modulus=2e5, poisson_ratio=0.3, density=rho_b, damping=0.01))))
-    _water_around(b, L, H, dx, lo, hi)
+    fluid_around_box(b, L, H, dx, lo, hi, gap=0.5 * dx, material=WATER)
     b.add_ground_plane()
-    _tank_walls(b, L, H)
+    tank_walls(b, L, H)
     m = b.finalize("cpu")
     sph = nn.SolverNonlocalSPH(m)
     pd = nn.SolverProjectivePeridynamics(m)
@@ -230,8 +203,6 @@ def test_particle_solids_run_only_when_the_model_has_other_particles():
 def test_particle_mirror_copies_states_and_returns_the_push():
     """:class:`newton_nonlocal.coupling.ParticleMirror`: kinematic copies of another model's particles follow its
     state (pull) and the fluid's push on them lands on the right particles of the other state (push)."""
-    import warp as wp
-
     from newton_nonlocal.coupling import ParticleMirror
 
     ob = newton.ModelBuilder()
@@ -270,8 +241,6 @@ def test_particle_mirror_copies_states_and_returns_the_push():
                    "the first frames, 3-21 fluid particles through, mean push 0.76-0.95 W; measured 2026-12-15); the "
                    "stiff peridynamic cloth of the test above carries it")
 def test_water_rests_on_a_newton_vbd_cloth():
-    import warp as wp
-
     from newton_nonlocal.coupling import ParticleMirror
 
     dx, W, zc, Hw, fps, sub = 0.01, 0.1, 0.1, 0.03, 60, 10
@@ -288,7 +257,7 @@ def test_water_rests_on_a_newton_vbd_cloth():
     nn.add_fluid_box(b, lower=(0.5 * dx, 0.5 * dx, zc + 0.5 * dx), upper=(W - 0.5 * dx, W - 0.5 * dx, zc + 0.5 * dx + Hw),
                      spacing=dx, material=WATER)
     b.add_ground_plane()
-    _tank_walls(b, W, zc, inset=0.5 * dx, t=0.02)
+    tank_walls(b, W, zc, inset=0.5 * dx, thickness=0.02)
     m = b.finalize("cpu")
     sph = nn.SolverNonlocalSPH(m)
     fs, c0, c1, ctrl = m.state(), cm.state(), cm.state(), cm.control()
