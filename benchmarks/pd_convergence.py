@@ -16,6 +16,12 @@ Anderson(5), 200 iterations per step, 4 substeps, default horizon), one knob at 
 includes the model change). Error = |v - v_ref| / |v_ref|; cost = wall time per simulated second. Not swept
 here: max_displacement (nothing moves a spacing per step in this scene) and contact_weight (no contact). Adaptive substeps are off (``max_displacement=0``) so that every run takes exactly the substeps asked.
 
+Part 3 - ``conserve_momentum`` (the Jacobi solvers' coarse translation correction) does nothing on the clamped
+beam, so it is swept on a free body: a stiff block (0.1 m cube, 2 cm spacing, E = 2e5 Pa) released at rest in
+vacuum, 15 steps of 1/60 s. Reference: the time-discrete closed form of the solver's backward Euler for a rigid
+translation, ``drop = g h^2 N (N + 1) / 2`` (an exact global solve gives it to round-off); error = |drop of the
+centre of mass / reference - 1| against iterations, with the correction on and off.
+
     python3 benchmarks/pd_convergence.py            # ~5 min on the 2-core dev machine
     python3 benchmarks/pd_convergence.py --quick
 
@@ -120,6 +126,39 @@ def accuracy_cost(quick: bool) -> list[dict]:
     return rows
 
 
+def free_fall(quick: bool) -> list[dict]:
+    import newton
+
+    g, h, steps = 9.81, 1.0 / 60.0, 15
+    ref = g * h * h * steps * (steps + 1) / 2.0
+    rows = []
+    for conserve in (True, False):
+        for it in ([2, 5, 10, 20, 50] if not quick else [5, 20]):
+            b = newton.ModelBuilder()
+            nn.add_elastic_box(b, lower=(0, 0, 1), upper=(0.1, 0.1, 1.1), spacing=0.02,
+                               material=nn.ElasticMaterial(youngs_modulus=2.0e5, poisson_ratio=0.3, density=1000.0))
+            model = b.finalize("cpu")
+            s = nn.SolverProjectivePeridynamics(model, nn.SolverProjectivePeridynamics.Config(
+                iterations=it, conserve_momentum=conserve, max_displacement=0.0))
+            s0, s1 = model.state(), model.state()
+            s.step(s0, s1, None, None, h)  # warm
+            s0, s1 = model.state(), model.state()
+            z0 = float(s0.particle_q.numpy()[:, 2].mean())
+            t = time.perf_counter()
+            for _ in range(steps):
+                s.step(s0, s1, None, None, h)
+                s0, s1 = s1, s0
+            wall = time.perf_counter() - t
+            drop = z0 - float(s0.particle_q.numpy()[:, 2].mean())
+            err = abs(drop / ref - 1.0)
+            rows.append({"knob": "conserve_momentum", "solver": "jacobi_chebyshev", "value": conserve,
+                         "iterations": it, "drop_m": drop, "reference_m": ref, "relative_error": err,
+                         "wall_s_per_sim_s": wall / (steps * h), "nan": s.stats()["nan"]})
+            print(f"free fall, conserve_momentum={conserve} {it:3d} it: drop {drop:.5f} m (ref {ref:.5f}) "
+                  f"err {err:.2e}, {wall / (steps * h):.2f} s/s", flush=True)
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
@@ -131,15 +170,20 @@ def main():
     iters = [1, 2, 5, 10, 20, 50, 100, 200] if not a.quick else [1, 5, 20]
     conv = convergence(iters)
     acc = accuracy_cost(a.quick)
+    fall = free_fall(a.quick)
     info = machine_info()
     write_json(out / "pd_convergence.json", {"machine": info, "rows": conv})
     write_csv(out / "pd_convergence.csv", conv, list(conv[0].keys()))
     write_json(out / "pd_accuracy_cost.json", {"machine": info, "rows": acc})
     write_csv(out / "pd_accuracy_cost.csv", acc, list(acc[0].keys()))
+    write_json(out / "pd_free_fall.json", {"machine": info, "rows": fall})
+    write_csv(out / "pd_free_fall.csv", fall, list(fall[0].keys()))
     print_table(conv, [("solver", "solver", "s"), ("iterations", "it", "d"), ("relative_residual", "rel. res", ".2e"),
                        ("step_wall_s", "wall s", ".4f")])
     print_table(acc, [("knob", "knob", "s"), ("solver", "solver", "s"), ("value", "value", "g"),
                       ("relative_error", "tip error", ".3f"), ("wall_s_per_sim_s", "wall s/sim s", ".2f")])
+    print_table(fall, [("value", "conserve_momentum", "s"), ("iterations", "it", "d"),
+                       ("relative_error", "fall error", ".2e"), ("wall_s_per_sim_s", "wall s/sim s", ".2f")])
     import matplotlib
 
     matplotlib.use("Agg")
@@ -172,12 +216,26 @@ def main():
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "pd_accuracy_cost.png", dpi=120)
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for conserve in (True, False):
+        rr = [r for r in fall if r["value"] is conserve]
+        ax.loglog([r["wall_s_per_sim_s"] for r in rr], [max(r["relative_error"], 1e-8) for r in rr], "o-",
+                  label=f"conserve_momentum={conserve}")
+        for r in rr:
+            ax.annotate(f"{r['iterations']} it", (r["wall_s_per_sim_s"], max(r["relative_error"], 1e-8)), fontsize=6)
+    ax.set_xlabel("wall time per simulated second [s] (CPU)")
+    ax.set_ylabel("|drop / closed form - 1| after 0.25 s")
+    ax.set_title("free-falling stiff block, jacobi_chebyshev")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "pd_free_fall.png", dpi=120)
     if a.docs:
         (REPO_ROOT / "docs" / "img").mkdir(parents=True, exist_ok=True)
         (REPO_ROOT / "docs" / "data").mkdir(parents=True, exist_ok=True)
-        for f in ("pd_convergence.png", "pd_accuracy_cost.png"):
+        for f in ("pd_convergence.png", "pd_accuracy_cost.png", "pd_free_fall.png"):
             shutil.copy(out / f, REPO_ROOT / "docs" / "img" / f)
-        for f in ("pd_convergence.csv", "pd_accuracy_cost.csv"):
+        for f in ("pd_convergence.csv", "pd_accuracy_cost.csv", "pd_free_fall.csv"):
             shutil.copy(out / f, REPO_ROOT / "docs" / "data" / f)
 
 

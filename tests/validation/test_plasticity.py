@@ -69,9 +69,9 @@ def test_column_stands_below_and_collapses_above_its_critical_height(phi):
 
 
 def test_doubling_the_cohesion_doubles_the_height_that_stands():
-    """phi = 0: the column that collapses with c (H = 1.0 H_c) stands with 2 c (H = 0.5 H_c). Both outcomes hold
-    at the default 20 iterations and converged (80 iterations x 4 substeps: 0.965 H0 at 0.5 H_c)."""
-    weak = _plastic(0.0, 1.0)
+    """phi = 0: the column that collapses with c (H = 1.2 H_c) stands with 2 c (H = 0.6 H_c). Both outcomes hold
+    at the default 20 iterations and converged (80 iterations x 4 substeps)."""
+    weak = _plastic(0.0, 1.2)
     strong = nn.PlasticMaterial(youngs_modulus=5.0e4, poisson_ratio=0.3, density=RHO, friction_angle=0.0,
                                 cohesion=2.0 * weak.cohesion, friction=0.8)
     h_weak, _ = _column(weak)

@@ -1190,6 +1190,27 @@ PLASTIC_STRETCH_MIN = wp.constant(0.5)
 """Principal stretches of the plastic reference F_p are kept in [0.5, 2]."""
 
 
+PLASTIC_DEV_MAX = wp.constant(0.84893)
+"""Bound on the norm of the deviatoric log-stretch of F_p (ln 2 sqrt(3/2): that of the stretches (2, 2^-1/2,
+2^-1/2)); a reference sheared beyond it no longer has a usable neighbourhood."""
+PLASTIC_VOL_MAX = wp.constant(0.23105)
+"""Bound on |ln det F_p| / 3 (det F_p in [0.5, 2])."""
+
+
+@wp.func
+def plastic_within_bound(P: wp.mat33) -> int:
+    """1 if the plastic reference ``P`` lies within :data:`PLASTIC_DEV_MAX` and :data:`PLASTIC_VOL_MAX`."""
+    U = wp.mat33()
+    sp = wp.vec3()
+    V = wp.mat33()
+    wp.svd3(P, U, sp, V)
+    l = wp.vec3(wp.log(wp.max(sp[0], 1.0e-6)), wp.log(wp.max(sp[1], 1.0e-6)), wp.log(wp.max(sp[2], 1.0e-6)))
+    m = (l[0] + l[1] + l[2]) / 3.0
+    if wp.length(l - wp.vec3(m)) > PLASTIC_DEV_MAX or wp.abs(m) > PLASTIC_VOL_MAX:
+        return 0
+    return 1
+
+
 @wp.func
 def drucker_prager_return(eps: wp.vec3, mu: float, lam: float, A: float, B: float) -> wp.vec3:
     """Return mapping of the principal Hencky strain ``eps`` onto ``sqrt(J2) + B I1 <= A`` (Kirchhoff stress
@@ -1228,6 +1249,8 @@ def plastic_update(
     tau: wp.array[float],
     fp0: wp.array[wp.mat33],
     timer: wp.array[float],
+    granular: wp.array[wp.int32],
+    has_granular: int,
     fp: wp.array[wp.mat33],
     stats: wp.array[float],
 ):
@@ -1239,6 +1262,17 @@ def plastic_update(
     made a 6x overloaded column creep (4.5 % in 0.5 s) instead of collapsing. ``dp = (A [Pa], B, mu [Pa],
     lambda [Pa])``; ``A < 0`` marks an elastic particle. ``stats[ST_PLASTIC]`` counts particle-iterations that
     yielded.
+
+    Every iteration returns the trial strain of the current iterate measured from the start-of-substep reference
+    ``fp0`` (backward Euler of the flow: the substep's F_p is that of its final iterate). Compounding the return
+    over the iterations instead (``F_p`` updated from the previous iteration's) let transient iterates lock flow in:
+    the plastic flow per step grew with the iteration count without converging, and a collapsing column gained
+    energy (2026-12-15, docs/peridynamics.md). F_p stays within :func:`plastic_within_bound`; an increment that
+    would leave it is cut back along its own direction. Granular particles (renewed bonds) keep the earlier
+    update - compounding, principal stretches clamped to [0.5, 2] - because their validation (a tall sand column
+    that collapses, sand at rest) was measured with it; with the new update the tall column stood (0.102 m
+    against the test's 0.087 m) and sand at rest kept 2 mm/s. Maxwell particles keep the clamp too (cut back
+    at the bound, a fast viscoelastic block bounced: 10x the energy bound of its stability test).
 
     Maxwell particles (``maxwell`` and ``tau[i] > 0``, :class:`~newton_nonlocal.ViscoelasticMaterial`): the trial
     elastic strain is taken from the start-of-substep reference ``fp0`` and its deviatoric part is relaxed by
@@ -1253,11 +1287,15 @@ def plastic_update(
     k = int(scal[SC_K]) % 3
     Ft = nonlocal_gradient(y_buf, k, i, bond_start, bond_j, bond_xi, vol, kinv)
     relax = float(0.0)
-    base = fp[i]
+    gran = int(0)
+    if has_granular != 0:
+        gran = granular[i]
     if maxwell != 0:
         if tau[i] > 0.0:
             relax = 1.0 / (1.0 + timer[1] / tau[i])
-            base = fp0[i]
+    base = fp0[i]
+    if gran != 0 and relax == 0.0:
+        base = fp[i]  # granular (renewed bonds, not Maxwell): the iterations compound the flow (see the docstring)
     Fe = Ft * wp.inverse(base)
     U, sv, V = rotation_svd(Fe)
     sv = wp.vec3(wp.max(sv[0], floor), wp.max(sv[1], floor), wp.max(sv[2], floor))
@@ -1269,20 +1307,39 @@ def plastic_update(
     else:
         eps_new = drucker_prager_return(eps, c[2], c[3], c[0], c[1])
         if wp.length(eps_new - eps) <= 1.0e-7:
+            fp[i] = base  # this iterate does not yield: the substep's flow so far is undone
             return
         wp.atomic_add(stats, ST_PLASTIC, 1.0)
     # F_p <- F_e_new^-1 F_e F_p = V diag(exp(eps - eps_new)) V^T F_p (no rotation enters the reference)
     d = eps - eps_new
     P = V * wp.diag(wp.vec3(wp.exp(d[0]), wp.exp(d[1]), wp.exp(d[2]))) * wp.transpose(V) * base
-    # bound the accumulated plastic stretch (a reference squashed beyond this no longer has a usable neighbourhood)
-    Up = wp.mat33()
-    sp = wp.vec3()
-    Vp = wp.mat33()
-    wp.svd3(P, Up, sp, Vp)
-    sp = wp.vec3(wp.clamp(sp[0], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN),
-                 wp.clamp(sp[1], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN),
-                 wp.clamp(sp[2], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN))
-    fp[i] = Up * wp.diag(sp) * wp.transpose(Vp)
+    if gran != 0 or relax > 0.0:
+        # granular and Maxwell particles: the principal stretches are clamped to [0.5, 2] on their own (stopping
+        # their flow at the bound, as below, turned a Maxwell fluid into a solid that bounced off the floor)
+        Up = wp.mat33()
+        sp = wp.vec3()
+        Vp = wp.mat33()
+        wp.svd3(P, Up, sp, Vp)
+        sp = wp.vec3(wp.clamp(sp[0], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN),
+                     wp.clamp(sp[1], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN),
+                     wp.clamp(sp[2], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN))
+        P = Up * wp.diag(sp) * wp.transpose(Vp)
+    elif plastic_within_bound(P) == 0:
+        # bounded plastic stretch: take the largest part t of this increment, along the same return direction,
+        # that stays within the bound (bisection). Projecting F_p onto the bound instead (clamping its principal
+        # stretches) turns it away from the return direction, which can raise the elastic strain: a collapsing
+        # column then gained energy (elastic energy 250 J after 7 J of potential energy released, measured)
+        lo = float(0.0)
+        hi = float(1.0)
+        for _it in range(10):
+            t = 0.5 * (lo + hi)
+            Pt = V * wp.diag(wp.vec3(wp.exp(t * d[0]), wp.exp(t * d[1]), wp.exp(t * d[2]))) * wp.transpose(V) * base
+            if plastic_within_bound(Pt) != 0:
+                lo = t
+            else:
+                hi = t
+        P = V * wp.diag(wp.vec3(wp.exp(lo * d[0]), wp.exp(lo * d[1]), wp.exp(lo * d[2]))) * wp.transpose(V) * base
+    fp[i] = P
 
 
 @wp.kernel

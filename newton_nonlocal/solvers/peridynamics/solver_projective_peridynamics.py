@@ -253,24 +253,24 @@ class _Plasticity(Effect):
     def __init__(self, solver, tau: np.ndarray | None):
         super().__init__(solver)
         dev = solver.device
-        if tau is not None:
-            self.tau = wp.array(tau.astype(np.float32), dtype=float, device=dev)
-            self.fp0 = wp.zeros(solver._n, dtype=wp.mat33, device=dev)
-        else:
-            self.tau = wp.zeros(1, dtype=float, device=dev)
-            self.fp0 = solver._fp  # never read (no viscoelastic particle)
+        self.tau = wp.array(tau.astype(np.float32), dtype=float, device=dev) if tau is not None else wp.zeros(
+            1, dtype=float, device=dev)
+        self.fp0 = wp.zeros(solver._n, dtype=wp.mat33, device=dev)
         self.maxwell = int(tau is not None)
+        g = solver.pipeline.get("granular")
+        self.granular = g.granular if g is not None else wp.zeros(1, dtype=wp.int32, device=dev)
+        self.has_granular = int(g is not None)
 
     def begin_substep(self):
-        if self.maxwell:
-            wp.copy(self.fp0, self.solver._fp)
+        wp.copy(self.fp0, self.solver._fp)
 
     def project(self):
         s = self.solver
         e = s.pipeline.get("elasticity")
         self.launch(kernels.plastic_update, dim=s._n,
                     inputs=[e.y_buf, e.scal, s._bond_start, s._bond_j, s._bond_xi, s._vol, s._kinv, s._active,
-                            s._dp, s.config.inversion_floor, self.maxwell, self.tau, self.fp0, s._timer],
+                            s._dp, s.config.inversion_floor, self.maxwell, self.tau, self.fp0, s._timer,
+                            self.granular, self.has_granular],
                     outputs=[s._fp, s._stats], device=s.device)
 
     def apply(self, ctx):
@@ -818,10 +818,10 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
             self.pipeline.add(_Plasticity(self, np.where(visco_p, tau, 0.0) if self._viscoelastic else None))
             if np.any(plastic_p) and cfg.substeps < 2 and cfg.tolerance <= 0.0:
                 warnings.warn(
-                    "SolverProjectivePeridynamics: plastic materials with Config.substeps = 1 flow too little per step "
-                    "(the plastic strain per iteration is bounded by the elastic trial strain): measured, a column "
-                    "at 1.2 x its critical height ended at 0.41 H0 with 20 x 1 against 0.038 H0 converged, 0.055 H0 "
-                    "with substeps=2 (docs/peridynamics.md); use substeps >= 2 where collapse loads matter",
+                    "SolverProjectivePeridynamics: plastic materials with Config.substeps = 1 are far from converged "
+                    "near their collapse load: measured, a column at 0.85 x its critical height stood at 0.93 H0 "
+                    "with 20 iterations x 1 substep, collapsed to 0.72 H0 with 20 x 2 and to 0.68 H0 converged "
+                    "(80 x 4; docs/peridynamics.md); use substeps >= 2 where collapse loads matter",
                     stacklevel=2)
         bodies_per_world = self._bodies_per_world(body, pd)
         if cfg.self_collision and bodies_per_world > 1:
