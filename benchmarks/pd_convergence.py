@@ -151,7 +151,7 @@ def free_fall(quick: bool) -> list[dict]:
             wall = time.perf_counter() - t
             drop = z0 - float(s0.particle_q.numpy()[:, 2].mean())
             err = abs(drop / ref - 1.0)
-            rows.append({"knob": "conserve_momentum", "solver": "jacobi_chebyshev", "value": conserve,
+            rows.append({"knob": "conserve_momentum", "solver": "jacobi_chebyshev", "value": str(conserve),
                          "iterations": it, "drop_m": drop, "reference_m": ref, "relative_error": err,
                          "wall_s_per_sim_s": wall / (steps * h), "nan": s.stats()["nan"]})
             print(f"free fall, conserve_momentum={conserve} {it:3d} it: drop {drop:.5f} m (ref {ref:.5f}) "
@@ -218,7 +218,7 @@ def main():
     fig.savefig(out / "pd_accuracy_cost.png", dpi=120)
     fig, ax = plt.subplots(figsize=(5.5, 4))
     for conserve in (True, False):
-        rr = [r for r in fall if r["value"] is conserve]
+        rr = [r for r in fall if r["value"] == str(conserve)]
         ax.loglog([r["wall_s_per_sim_s"] for r in rr], [max(r["relative_error"], 1e-8) for r in rr], "o-",
                   label=f"conserve_momentum={conserve}")
         for r in rr:

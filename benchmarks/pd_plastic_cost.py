@@ -4,8 +4,9 @@
 Case: the unconfined column of ``tests/validation/test_plasticity.py`` (0.1 x 0.1 x 0.4 m, E = 50 kPa, nu = 0.3,
 phi = 0, rough floor) at H = 1.2 H_c, where the column collapses slowly enough that the answer depends on the solve:
 error = |final height / H0 - reference| after 0.75 s, the reference being 160 iterations x 4 substeps at the
-same spacing (measured: the same height as ``tolerance = 1e-4`` with up to 200 iterations, while 80 x 4 was not
-converged yet), and the 20 x 1 run at 2 cm for the spacing row. Cost: wall seconds per simulated second on this machine.
+same spacing, and the 20 x 1 run at 2 cm for the spacing row; two more rows run 80 x 4 with ``solver="cg"`` and
+with ``conserve_momentum=False`` (the Jacobi solvers' coarse correction off), as checks that the reference is the
+model's converged answer and not one solver's. Cost: wall seconds per simulated second on this machine.
 
     python3 benchmarks/pd_plastic_cost.py [--out out/benchmarks]
 
@@ -30,7 +31,7 @@ import newton_nonlocal as nn  # noqa: E402
 RHO, G, H, RATIO, T = 1000.0, 9.81, 0.4, 1.2, 0.75
 
 
-def run(iterations: int, substeps: int, dx: float = 0.02, tolerance: float = 0.0) -> dict:
+def run(iterations: int, substeps: int, dx: float = 0.02, tolerance: float = 0.0, **cfg) -> dict:
     c = H / (RATIO * 2.0 / (RHO * G))
     mat = nn.PlasticMaterial(youngs_modulus=5.0e4, poisson_ratio=0.3, density=RHO, friction_angle=0.0, cohesion=c,
                              friction=0.8)
@@ -40,7 +41,7 @@ def run(iterations: int, substeps: int, dx: float = 0.02, tolerance: float = 0.0
     m = b.finalize("cpu")
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=iterations,
                                                                                   substeps=substeps,
-                                                                                  tolerance=tolerance))
+                                                                                  tolerance=tolerance, **cfg))
     s0, s1 = m.state(), m.state()
     h0 = float(s0.particle_q.numpy()[:, 2].max())
     s.step(s0, s1, None, None, 1.0 / 60.0)  # compile outside the timing
@@ -72,6 +73,11 @@ def main(argv=None) -> int:
         rows.append(r)
         print(f"  {r['knob']}: height {r['height']:.3f} H0, error {r['error']:.3f}, {r['wall_per_sim_s']:.1f} s/s",
               flush=True)
+    for cfg in ({"solver": "cg"}, {"conserve_momentum": False}):  # the same answer from another global solver
+        r = run(80, 4, **cfg)
+        knob = f"iterations=80, substeps=4, {', '.join(f'{k}={v}' for k, v in cfg.items())}"
+        rows.append(dict(r, knob=knob, error=abs(r["height"] - ref["height"])))
+        print(f"  {knob}: height {r['height']:.3f} H0, error {rows[-1]['error']:.3f}", flush=True)
     ref_dx = run(20, 1, 0.02)
     r = run(20, 1, 0.04)
     rows.append(dict(r, knob="spacing=0.04 (vs 0.02), 20 x 1", error=abs(r["height"] - ref_dx["height"])))

@@ -217,14 +217,27 @@ def compose(log: list[str]) -> Path:
         flags = pareto([(e, c) for _, e, c, _ in pd])
         for (name, e, c, _), p in sorted(zip(pd, flags), key=lambda t: t[0][2]):
             lines.append(f"| {name} | {e:.1f} % | {c:.3f} s | {'**P**' if p else ''} |")
+    if (DATA / "pd_free_fall.csv").exists():
+        rows = _rows(DATA / "pd_free_fall.csv")
+        lines += ["", "## SolverProjectivePeridynamics: free-falling block (`conserve_momentum`)", "",
+                  "Error: |drop of the centre of mass after 15 steps of 1/60 s / the backward-Euler closed form "
+                  "g h^2 N (N + 1) / 2 - 1| for a stiff block in vacuum (`benchmarks/pd_convergence.py`, part 3), "
+                  "jacobi_chebyshev, with the coarse translation correction on (default) and off; cost: wall time "
+                  "per simulated second. **P** marks the Pareto front.", "",
+                  "| setting | error | wall / sim s | Pareto |", "|---|---|---|---|"]
+        pts = [(f"conserve_momentum={r['value']}, {r['iterations']} iterations", 100.0 * float(r["relative_error"]),
+                float(r["wall_s_per_sim_s"])) for r in rows]
+        flags = pareto([(e, c) for _, e, c in pts])
+        for (name, e, c), p in sorted(zip(pts, flags), key=lambda t: t[0][2]):
+            lines.append(f"| {name} | {e:.2g} % | {c:.2f} s | {'**P**' if p else ''} |")
     if (DATA / "pd_plastic_cost.csv").exists():
         rows = _rows(DATA / "pd_plastic_cost.csv")
         pts = [(r["knob"], 100.0 * float(r["error"]), float(r["wall_per_sim_s"])) for r in rows
                if float(r["error"]) > 0.0]
         lines += ["", "## SolverProjectivePeridynamics: Drucker-Prager column at 1.2 H_c (plasticity)", "",
                   "Error: |final height / H0 - reference| in % of H0 after 0.75 s, the reference being 160 iterations "
-                  "x 4 substeps (`benchmarks/pd_plastic_cost.py`; the default 20 x 1 is far from it: the plastic "
-                  "flow per step grows with the iterations, docs/peridynamics.md); cost: wall time per simulated "
+                  "x 4 substeps (`benchmarks/pd_plastic_cost.py`; CG 80 x 4 and Jacobi without the coarse correction "
+                  "end at the same height, docs/peridynamics.md); cost: wall time per simulated "
                   "second. **P** marks the Pareto front.", "",
                   "| setting | error | wall / sim s | Pareto |", "|---|---|---|---|"]
         flags = pareto([(e, c) for _, e, c in pts])

@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Hard cases of the inelastic peridynamics (issue 5): a plastic pile at rest does not creep, a fast impact of a
-plastic and of a breakable block at dt = 1/30 s stays finite with bounded energy, bonds never break at rest; the
+"""Hard cases of the inelastic peridynamics (issue 5): a plastic pile at rest does not creep, a collapsing column gains
+no energy, a fast impact of a plastic and of a breakable block at dt = 1/30 s stays finite with bounded energy, bonds never break at rest; the
 (experimental) granular material: sand at rest in a box for 3 s does not creep, a fast impact on sand at dt = 1/30 s
 stays bounded with ``cg`` (strict xfail with the default Jacobi-Chebyshev, measured numbers in its reason)."""
 
@@ -61,6 +61,37 @@ def test_fast_impacts_of_inelastic_blocks_stay_bounded():
             q = s0.particle_q.numpy()
             assert np.all(np.isfinite(q)) and q[:, 2].min() > -1e-3
         assert _kinetic(m, s0) < 0.1 * e0, (type(mat).__name__, _kinetic(m, s0), e0)
+
+
+def test_collapsing_column_gains_no_energy():
+    """Energy balance of a plastic collapse: a column at 1.2 x its critical height (0.1 x 0.1 x 0.4 m, E = 50 kPa,
+    phi = 0, rough floor; tests/validation/test_plasticity.py) falls under gravity for 0.75 s at 20 iterations x 4
+    substeps. Kinetic plus elastic energy can never exceed the potential energy released (plastic work and friction
+    only dissipate). Measured 2026-12-15: at most 0.89 of it in a frame, 0.22 J stored of 3.94 J released at the
+    end (top at 0.494 H0). With the return mapping compounded over the iterations and the plastic stretches clamped
+    one by one (before that day) the same run crushed its neighbourhoods from frame 35 on and ended with 251 J of
+    elastic energy after 7.3 J released (80x the released energy in its worst frame, measured: this test fails)."""
+    rho, g, H = 1000.0, 9.81, 0.4
+    mat = nn.PlasticMaterial(youngs_modulus=5.0e4, poisson_ratio=0.3, density=rho, friction_angle=0.0,
+                             cohesion=H * rho * g / (1.2 * 2.0), friction=0.8)
+    b = newton.ModelBuilder()
+    nn.add_elastic_box(b, lower=(0, 0, 0), upper=(0.1, 0.1, H), spacing=0.02, material=mat)
+    b.add_ground_plane()
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=20, substeps=4))
+    s0, s1 = m.state(), m.state()
+    mass = m.particle_mass.numpy()
+    pe0 = g * float(np.sum(mass * s0.particle_q.numpy()[:, 2]))
+    worst = 0.0
+    for _ in range(45):
+        s.step(s0, s1, None, None, 1.0 / 60.0)
+        s0, s1 = s1, s0
+        released = pe0 - g * float(np.sum(mass * s0.particle_q.numpy()[:, 2]))
+        gained = _kinetic(m, s0) + s.elastic_energy(s0)
+        worst = max(worst, gained / max(released, 1e-3))
+    assert s.stats()["nan"] == 0
+    assert worst < 1.0, worst
+    assert s0.particle_q.numpy()[:, 2].max() / (H - 0.01) < 0.8  # it did collapse
 
 
 def test_no_bond_breaks_at_rest():

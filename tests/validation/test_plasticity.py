@@ -7,23 +7,24 @@ while the stress at its base, rho g H, stays below the uniaxial compressive stre
 uniaxial strength): ``H_c = 2 c cos(phi) / ((1 - sin(phi)) rho g)``. This is the unconfined counterpart of card 16
 (the vertical cut, which is confined laterally and not run here).
 
-Measured (column 0.1 x 0.1 x 0.4 m, spacing 2 cm, 525 particles, E = 50 kPa, nu = 0.3, rough floor, released
-under gravity at t = 0 and run 0.75 s; final top height / initial):
+Measured 2026-12-15 (column 0.1 x 0.1 x 0.4 m, spacing 2 cm, 525 particles, E = 50 kPa, nu = 0.3, rough floor,
+released under gravity at t = 0 and run 0.75 s; final top height / initial), at the default 20 iterations x 1
+substep and converged (80 x 4):
 
-    H / H_c     0.5    0.7    0.85   1.0    1.2    1.5    2.0
-    phi = 0     0.941  0.926  0.687  0.398  0.411  0.409  0.418
-    phi = 30    0.942  0.937  0.926  0.909  0.829  0.652  0.420
+    H / H_c           0.5    0.7    0.85   1.0    1.2    1.5    2.0
+    phi = 0,  20x1    0.959  0.957  0.934  0.612  0.490  0.486  0.453
+    phi = 0,  80x4    0.965  0.925  0.681  0.598  0.494  0.498  0.500
+    phi = 30, 20x1    0.959  0.959  0.952  0.939  0.911  0.831  0.564
+    phi = 30, 80x4    0.966  0.954  0.933  0.896  0.812  0.629  0.489
 
-so, at the default 20 iterations per step, the observed critical height lies between 0.7 and 1.0 H_c at phi = 0
-and between 1.0 and 1.5 H_c at phi = 30. These are NOT converged in iterations: the plastic flow per step grows
-with the iterations (benchmarks/pd_plastic_cost.py: a 1.2 H_c column ends at 0.87 / 0.41 / 0.12 / 0.038 H0 with
-5 / 20 / 80 x 4 substeps / 160 x 4 substeps), and with 80 x 4 the column at 0.8 H_c collapses (0.12 H0) while
-0.5 H_c stands (0.965):
-the converged critical height is 0.5-0.8 H_c (the sudden release under gravity overshoots the static stress).
-The tests below therefore only assert outcomes that hold at both settings. A collapsed column
-stops at ~0.4 H0 because the plastic stretch is bounded to [0.5, 2]. With a stiff material (E = 1 MPa) the flow is
-slow: the plastic strain per iteration is bounded by the elastic trial strain, so a 6x overloaded column shortened
-only 6.5 % in 0.5 s (docs/peridynamics.md).
+so the observed critical height lies between 0.7 and 0.85 H_c at phi = 0 converged (0.85-1.0 at 20 x 1) and
+between 1.0 and 1.5 H_c at phi = 30 (the sudden release under gravity overshoots the static stress at phi = 0).
+A collapsed column stops near 0.5 H0 because the plastic stretch is bounded (vertical 0.5; docs/peridynamics.md).
+Before 2026-12-15 the return mapping compounded over the iterations and the flow grew with the iteration count
+without converging (0.87 / 0.41 / 0.038 H0 at 5 / 20 / 160 x 4 iterations for the 1.2 H_c column, the last an
+energy-violating state). The tests below assert outcomes that hold at both settings. A stiff material (E = 1 MPa,
+6x overloaded) still needs many iterations: it shortened 7.9 % in 0.5 s at 20 x 1, 24.6 % at 20 x 2 and 48.9 %
+(the bound) at 80 x 4 (docs/peridynamics.md).
 """
 
 import math
@@ -104,7 +105,7 @@ def test_dropped_block_keeps_a_dent_and_springs_back_below_yield():
     assert s_el._fp.shape[0] == 1  # nothing allocated per particle without a plastic material
     assert abs(h_el / 0.08 - 1.0) < 0.01, h_el  # springs back to its lattice height
     assert h_hi == pytest.approx(h_el, rel=1e-6)
-    assert h_pl < 0.95 * h_el, (h_pl, h_el)  # measured 0.0655 vs 0.0798 m (an 18 % dent)
+    assert h_pl < 0.95 * h_el, (h_pl, h_el)  # measured 0.0456 vs 0.0796 m (0.0655 before 2026-12-15)
 
 
 @pytest.mark.parametrize("kw, culprit", [
@@ -125,17 +126,15 @@ def test_bad_plastic_material_names_the_culprit(kw, culprit):
 # the card: the largest standing wall lies in [2.67, 4.0] (c / gamma) tan(45 + phi / 2) = [0.67, 1.0] H_c, and
 # doubles with c. Set-up here: a 0.8 x 0.12 x 0.4 m block (spacing 4 cm, 600 particles, E = 50 kPa, nu = 0.3)
 # against a back wall, between two frictionless side walls (plane strain), rough floor (friction 1), cone matched in
-# plane strain, 0.75 s. "Stands" = the free face moved less than 0.1 H. Measured (face displacement / H):
+# plane strain, 0.75 s. "Stands" = the free face moved less than 0.1 H. Measured 2026-12-15 (face displacement / H):
 #
 #     H / H_c     0.5    0.67   0.8    0.9    1.0    1.3    2.0
-#     phi = 0     0.030  0.057  0.109  0.221  0.344  0.711  -
-#     phi = 30    0.024  0.044  0.069  -      0.121  0.205  0.332
+#     phi = 0     0.025  0.049  0.084  0.132  0.182  0.329  -
+#     phi = 30    0.014  0.026  0.046  -      0.075  0.116  0.180
 #
-# at the default 20 iterations per step. Converged in iterations (80 x 4 substeps; 160 x 4 gives the same) the
-# phi = 0 wall moves 0.107 H at 0.5 H_c and 0.31 H at 0.67 H_c, i.e. it fails below the band (40 x 2: 0.064 /
-# 0.163); phi = 30 at 80 x 4: 0.074 / 0.103 / 0.133 / 0.232 at 0.5 / 0.67 / 0.8 / 1.0 H_c. So card 16 is NOT
-# passed: the default iterations made the wall look strong enough. With the compression-meridian cone the phi = 30
-# wall stood at 1.3 H_c (0.037 H, default iterations).
+# at the default 20 iterations per step. With 40 iterations x 2 substeps the phi = 0 wall moves 0.063 / 0.147 /
+# 1.17 H at 0.5 / 0.67 / 1.0 H_c, i.e. it fails below the band; phi = 30: 0.034 / 0.045 / 0.057 / 0.088 H at
+# 0.5 / 0.67 / 0.8 / 1.0 H_c (it stands at Rankine's height: too strong). So card 16 is NOT passed.
 
 def _cut(phi, cohesion, H=0.4, dx=0.04, frames=45, iterations=20, substeps=1):
     import warp as wp
@@ -167,7 +166,7 @@ def _rankine_c(phi, ratio, H=0.4):
 
 
 @pytest.mark.xfail(strict=True, reason="converged in iterations the phi = 0 cut fails below card 16's band "
-                                       "(0.163 H at 0.67 H_c with 40 x 2; see the comment above)")
+                                       "(0.147 H at 0.67 H_c with 40 x 2; see the comment above)")
 def test_vertical_cut_critical_height_in_the_card_16_band():
     """phi = 0, 40 iterations x 2 substeps (close to converged; 80 x 4 fails earlier still)."""
     assert _cut(0.0, _rankine_c(0.0, 0.67), iterations=40, substeps=2) < 0.1  # stands at the band's lower edge
@@ -175,7 +174,7 @@ def test_vertical_cut_critical_height_in_the_card_16_band():
 
 
 def test_dry_sand_cut_collapses():
-    """c = 0, phi = 30 deg: the face slumps (0.61 H at the default iterations)."""
+    """c = 0, phi = 30 deg: the face slumps (0.334 H at the default iterations; 0.61 before 2026-12-15)."""
     assert _cut(30.0, 0.0) > 0.2
 
 
