@@ -229,7 +229,7 @@ def compose(log: list[str]) -> Path:
                 float(r["wall_s_per_sim_s"])) for r in rows]
         flags = pareto([(e, c) for _, e, c in pts])
         for (name, e, c), p in sorted(zip(pts, flags), key=lambda t: t[0][2]):
-            lines.append(f"| {name} | {e:.2g} % | {c:.2f} s | {'**P**' if p else ''} |")
+            lines.append(f"| {name} | {e:.3g} % | {c:.2f} s | {'**P**' if p else ''} |")
     if (DATA / "pd_plastic_cost.csv").exists():
         rows = _rows(DATA / "pd_plastic_cost.csv")
         pts = [(r["knob"], 100.0 * float(r["error"]), float(r["wall_per_sim_s"])) for r in rows

@@ -1293,9 +1293,14 @@ def plastic_update(
     if maxwell != 0:
         if tau[i] > 0.0:
             relax = 1.0 / (1.0 + timer[1] / tau[i])
-    base = fp0[i]
+    # granular particles (renewed bonds), not Maxwell: the earlier update, compounded over the iterations (see the
+    # docstring)
+    legacy = int(0)
     if gran != 0 and relax == 0.0:
-        base = fp[i]  # granular (renewed bonds, not Maxwell): the iterations compound the flow (see the docstring)
+        legacy = 1
+    base = fp0[i]
+    if legacy != 0:
+        base = fp[i]
     Fe = Ft * wp.inverse(base)
     U, sv, V = rotation_svd(Fe)
     sv = wp.vec3(wp.max(sv[0], floor), wp.max(sv[1], floor), wp.max(sv[2], floor))
@@ -1313,9 +1318,9 @@ def plastic_update(
     # F_p <- F_e_new^-1 F_e F_p = V diag(exp(eps - eps_new)) V^T F_p (no rotation enters the reference)
     d = eps - eps_new
     P = V * wp.diag(wp.vec3(wp.exp(d[0]), wp.exp(d[1]), wp.exp(d[2]))) * wp.transpose(V) * base
-    if gran != 0 or relax > 0.0:
-        # granular and Maxwell particles: the principal stretches are clamped to [0.5, 2] on their own (stopping
-        # their flow at the bound, as below, turned a Maxwell fluid into a solid that bounced off the floor)
+    if legacy != 0 or relax > 0.0:
+        # the earlier update and Maxwell particles: the principal stretches are clamped to [0.5, 2] on their own
+        # (stopping the flow at the bound, as below, turned a Maxwell fluid into a solid that bounced off the floor)
         Up = wp.mat33()
         sp = wp.vec3()
         Vp = wp.mat33()
