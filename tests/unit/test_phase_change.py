@@ -74,6 +74,18 @@ def test_elastic_to_plastic_collapses_and_starts_the_effect_on_demand():
     assert after[-1] < 0.7, after[-1]  # measured 0.611 (the plastic column from the start: 0.564 after 45 frames)
 
 
+@pytest.mark.xfail(strict=True, reason="the bound of this test before 2026-12-15 (< 0.6 H0): with the corrected "
+                                       "return mapping the switched column ends at 0.611 H0 (collapses stop near the "
+                                       "plastic-stretch bound, docs/peridynamics.md)")
+def test_elastic_to_plastic_collapses_below_the_earlier_bound():
+    m, s, row = _column(ELASTIC, _plastic())
+    st = m.state()
+    _heights(m, s, st, 20)
+    _switch(m, s, row)
+    after = _heights(m, s, st, 60)
+    assert after[-1] < 0.6, after[-1]
+
+
 def test_plastic_to_elastic_keeps_its_permanent_deformation():
     m, s, row = _column(_plastic(), ELASTIC)
     st = m.state()

@@ -80,6 +80,14 @@ def test_doubling_the_cohesion_doubles_the_height_that_stands():
     assert h_weak <= 0.6 and h_strong >= 0.9, (h_weak, h_strong)
 
 
+@pytest.mark.xfail(strict=True, reason="the case of this test before 2026-12-15: a phi = 0 column at 1.0 H_c ends "
+                                       "at 0.612 H0 at the default settings with the corrected return mapping (0.598 "
+                                       "at 80 x 4), just above the 0.6 'collapsed' mark")
+def test_column_at_its_critical_height_collapses_below_0_6():
+    h, _ = _column(_plastic(0.0, 1.0))
+    assert h <= 0.6, h
+
+
 def _drop(material):
     b = newton.ModelBuilder()
     nn.add_elastic_box(b, lower=(0, 0, 0.3), upper=(0.1, 0.1, 0.4), spacing=0.02, material=material)
