@@ -1271,8 +1271,8 @@ def plastic_update(
     would leave it is cut back along its own direction. Granular particles (renewed bonds) keep the earlier
     update - compounding, principal stretches clamped to [0.5, 2] - because their validation (a tall sand column
     that collapses, sand at rest) was measured with it; with the new update the tall column stood (0.102 m
-    against the test's 0.087 m) and sand at rest kept 2 mm/s. Maxwell particles keep the clamp too (cut back
-    at the bound, a fast viscoelastic block bounced: 10x the energy bound of its stability test).
+    against the test's 0.087 m) and sand at rest kept 2 mm/s. Maxwell particles take the new bound (their
+    relaxation was already computed from ``fp0``; their tests pass with it).
 
     Maxwell particles (``maxwell`` and ``tau[i] > 0``, :class:`~newton_nonlocal.ViscoelasticMaterial`): the trial
     elastic strain is taken from the start-of-substep reference ``fp0`` and its deviatoric part is relaxed by
@@ -1318,9 +1318,8 @@ def plastic_update(
     # F_p <- F_e_new^-1 F_e F_p = V diag(exp(eps - eps_new)) V^T F_p (no rotation enters the reference)
     d = eps - eps_new
     P = V * wp.diag(wp.vec3(wp.exp(d[0]), wp.exp(d[1]), wp.exp(d[2]))) * wp.transpose(V) * base
-    if legacy != 0 or relax > 0.0:
-        # the earlier update and Maxwell particles: the principal stretches are clamped to [0.5, 2] on their own
-        # (stopping the flow at the bound, as below, turned a Maxwell fluid into a solid that bounced off the floor)
+    if legacy != 0:
+        # the earlier update (granular): the principal stretches are clamped to [0.5, 2] on their own
         Up = wp.mat33()
         sp = wp.vec3()
         Vp = wp.mat33()
