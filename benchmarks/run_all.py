@@ -145,6 +145,15 @@ def pareto(points: list[tuple[float, float]]) -> list[bool]:
     return out
 
 
+def _pareto_lines(pts, cell, sort: bool = True) -> list[str]:
+    """Table rows ``| name | cell(e, c) | P |`` for ``(name, error, cost)`` points, with the Pareto front marked;
+    sorted by cost unless ``sort`` is off (the study's own order)."""
+    rows = list(zip(pts, pareto([(e, c) for _, e, c in pts])))
+    if sort:
+        rows.sort(key=lambda t: t[0][2])
+    return [f"| {name} | {cell(e, c)} | {'**P**' if p else ''} |" for (name, e, c), p in rows]
+
+
 def _sph_points():
     rows = [r for r in _rows(DATA / "accuracy_cost.csv")]
     seen, pts, have_default = set(), [], False
@@ -227,9 +236,7 @@ def compose(log: list[str]) -> Path:
                   "| setting | error | wall / sim s | Pareto |", "|---|---|---|---|"]
         pts = [(f"conserve_momentum={r['value']}, {r['iterations']} iterations", 100.0 * float(r["relative_error"]),
                 float(r["wall_s_per_sim_s"])) for r in rows]
-        flags = pareto([(e, c) for _, e, c in pts])
-        for (name, e, c), p in sorted(zip(pts, flags), key=lambda t: t[0][2]):
-            lines.append(f"| {name} | {e:.3g} % | {c:.2f} s | {'**P**' if p else ''} |")
+        lines += _pareto_lines(pts, lambda e, c: f"{e:.3g} % | {c:.2f} s")
     if (DATA / "pd_plastic_cost.csv").exists():
         rows = _rows(DATA / "pd_plastic_cost.csv")
         pts = [(r["knob"], 100.0 * float(r["error"]), float(r["wall_per_sim_s"])) for r in rows
@@ -240,9 +247,7 @@ def compose(log: list[str]) -> Path:
                   "end at the same height, docs/peridynamics.md); cost: wall time per simulated "
                   "second. **P** marks the Pareto front.", "",
                   "| setting | error | wall / sim s | Pareto |", "|---|---|---|---|"]
-        flags = pareto([(e, c) for _, e, c in pts])
-        for (name, e, c), p in sorted(zip(pts, flags), key=lambda t: t[0][2]):
-            lines.append(f"| {name} | {e:.1f} % | {c:.2f} s | {'**P**' if p else ''} |")
+        lines += _pareto_lines(pts, lambda e, c: f"{e:.1f} % | {c:.2f} s")
     if (DATA / "surface_tension_cpu.csv").exists():
         rows = _rows(DATA / "surface_tension_cpu.csv")
         lines += ["", "## SolverNonlocalSPH: surface tension, oscillating water drop (card 6, experimental)", "",
@@ -271,9 +276,7 @@ def compose(log: list[str]) -> Path:
                   "substeps; it measures convergence only (card 15 is not met, docs/peridynamics.md). Cost: wall "
                   "time per simulated second. **P** marks the Pareto front.", "",
                   "| setting | error | wall / sim s | Pareto |", "|---|---|---|---|"]
-        flags = pareto([(e, c) for _, e, c in pts])
-        for (name, e, c), p in sorted(zip(pts, flags), key=lambda t: t[0][2]):
-            lines.append(f"| {name} | {e:.1f} % | {c:.0f} s | {'**P**' if p else ''} |")
+        lines += _pareto_lines(pts, lambda e, c: f"{e:.1f} % | {c:.0f} s")
     if (DATA / "mixing_cost.csv").exists():
         rows = _rows(DATA / "mixing_cost.csv")
         pts = [(f"{r['resolution']} across ({r['particles']} particles)", float(r["rms_error"]),
@@ -285,9 +288,7 @@ def compose(log: list[str]) -> Path:
                   "the diffusion's stability limit). Cost: wall time per simulated second. **P** marks the Pareto "
                   "front.", "", "![mixing accuracy vs cost](img/mixing_cost.png)", "",
                   "| setting | RMS error | wall / sim s | Pareto |", "|---|---|---|---|"]
-        flags = pareto([(e, c) for _, e, c in pts])
-        for (name, e, c), p in zip(pts, flags):
-            lines.append(f"| {name} | {e:.4f} | {c:.2f} s | {'**P**' if p else ''} |")
+        lines += _pareto_lines(pts, lambda e, c: f"{e:.4f} | {c:.2f} s", sort=False)
     if (DATA / "capillary_waves.csv").exists():
         rows = _rows(DATA / "capillary_waves.csv")
         pts = [(f"{r['setting']} ({r['particles']} particles)", abs(float(r["speed_error"])),
@@ -313,9 +314,7 @@ def compose(log: list[str]) -> Path:
                   "second of the 216-particle case (tau = 0.26 ms, so the numbers are large). **P** marks the Pareto "
                   "front.", "", "![viscoelastic accuracy vs cost](img/viscoelastic_cost.png)", "",
                   "| setting | error | wall / sim s | Pareto |", "|---|---|---|---|"]
-        flags = pareto([(e, c) for _, e, c in pts])
-        for (name, e, c), p in zip(pts, flags):
-            lines.append(f"| {name} | {100 * e:.2f} % | {c:.0f} s | {'**P**' if p else ''} |")
+        lines += _pareto_lines(pts, lambda e, c: f"{100 * e:.2f} % | {c:.0f} s", sort=False)
     if (DATA / "particle_coupling.csv").exists():
         rows = _rows(DATA / "particle_coupling.csv")
         pts = [(f"{r['cells_across']} spacings across", abs(float(r["push_over_rho_g_V"]) - 1.0),
