@@ -88,6 +88,28 @@ def test_column_at_its_critical_height_collapses_below_0_6():
     assert h <= 0.6, h
 
 
+@pytest.mark.xfail(strict=True, reason="a cohesionless Drucker-Prager column (scenes.SAND_DP) stands at 0.91 H0 after "
+                                       "1 s (cg: 0.90): the side-face particles carry a normal stress 0.41 of the "
+                                       "vertical, above the active ratio 1/3 (docs/peridynamics.md, 'Side by side')")
+def test_cohesionless_column_does_not_stand():
+    """Sand without cohesion cannot hold a vertical face: a 6 x 6 x 15 cm column of ``scenes.SAND_DP`` released on
+    the floor must slump well below its height within 1 s (measured 2026-12-15: 0.91 H0)."""
+    from newton_nonlocal.scenes import SAND_DP
+
+    b = newton.ModelBuilder()
+    nn.add_elastic_box(b, lower=(-0.03, -0.03, 0), upper=(0.03, 0.03, 0.15), spacing=0.01, material=SAND_DP)
+    b.add_ground_plane()
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(substeps=2))
+    s0, s1 = m.state(), m.state()
+    h0 = float(s0.particle_q.numpy()[:, 2].max())
+    for _ in range(60):
+        s.step(s0, s1, None, None, 1.0 / 60.0)
+        s0, s1 = s1, s0
+    assert s.stats()["nan"] == 0
+    assert float(s0.particle_q.numpy()[:, 2].max()) / h0 < 0.8
+
+
 def _drop(material):
     b = newton.ModelBuilder()
     nn.add_elastic_box(b, lower=(0, 0, 0.3), upper=(0.1, 0.1, 0.4), spacing=0.02, material=material)
