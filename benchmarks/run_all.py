@@ -13,6 +13,8 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
    (``docs/data/pd_cantilever_frequency.csv``; the static sag, ~30 min more, is ``pd_cantilever.py --static --docs``);
 4. ``effect_cost.py``: what each optional SolverNonlocalSPH effect costs and whether the costs add up;
 4b. ``pd_plastic_cost.py``: the Drucker-Prager column's collapse against iterations, substeps and spacing;
+    ``pd_critical_height.py``: which Drucker-Prager columns and card-16 cuts stand, at two solver settings
+    (``docs/data/pd_critical_height.csv``, ``docs/img/pd_critical_height.png``; quoted in docs/peridynamics.md);
 4c. ``surface_tension.py``: card 6 drops, Laplace and period errors against spacing, ``capillary_cfl`` and
     ``surface_damping`` (``docs/data/surface_tension_cpu.csv``, ``docs/img/surface_tension_cpu.png``);
 4d. ``granular_cost.py``: the (experimental) granular column's collapse against solver, iterations and substeps
@@ -88,6 +90,10 @@ def run_studies(out: Path) -> list[str]:
     shutil.copy(out / "pd_plastic_cost.csv", DATA / "pd_plastic_cost.csv")
     shutil.copy(out / "pd_plastic_cost.png", IMG / "pd_plastic_cost.png")
     log.append(f"pd_plastic_cost.py: {w:.0f} s")
+    w = _run("pd_critical_height.py", [], out)
+    shutil.copy(out / "pd_critical_height.csv", DATA / "pd_critical_height.csv")
+    shutil.copy(out / "pd_critical_height.png", IMG / "pd_critical_height.png")
+    log.append(f"pd_critical_height.py: {w:.0f} s")
     w = _run("surface_tension.py", [], out)
     shutil.copy(out / "surface_tension.csv", DATA / "surface_tension_cpu.csv")
     shutil.copy(out / "surface_tension.png", IMG / "surface_tension_cpu.png")

@@ -2,10 +2,9 @@
 """Hard cases of the inelastic peridynamics (issue 5): a plastic pile at rest does not creep, a collapsing column gains
 no energy, a fast impact of a plastic and of a breakable block at dt = 1/30 s stays finite with bounded energy, bonds never break at rest; the
 (experimental) granular material: sand at rest in a box for 3 s does not creep, a fast impact on sand at dt = 1/30 s
-stays bounded with ``cg`` (strict xfail with the default Jacobi-Chebyshev, measured numbers in its reason)."""
+stays bounded with ``cg`` and with the default Jacobi-Chebyshev."""
 
 import numpy as np
-import pytest
 import warp as wp
 
 import newton
@@ -129,17 +128,17 @@ def _sand_impact(**cfg):
 
 
 def test_fast_impact_on_sand_stays_bounded_with_cg():
-    """Fast impact on (experimental) sand at dt = 1/30 s with ``cg`` x 10: measured KE after 1 s 5.5e-5 J of the
-    0.88 J released (0.006 %), largest displacement 7.7 spacings (the cube sinks in)."""
+    """Fast impact on (experimental) sand at dt = 1/30 s with ``cg`` x 10: measured KE after 1 s 5.2e-6 J of the
+    0.88 J released, largest displacement 6.0 spacings (the cube sinks in). (5.5e-5 J and 7.7 spacings before
+    2026-12-15, when granular particles had their own return mapping.)"""
     e0, e1, disp, finite = _sand_impact(solver="cg", iterations=10)
     assert finite and e1 < 0.01 * e0 and disp < 20.0, (e0, e1, disp)
 
 
-@pytest.mark.xfail(strict=True, reason="with the default Jacobi-Chebyshev x 20 the granular renewal changes the "
-                   "system under the fixed Chebyshev radius: measured KE 0.52 J at 0.17 s growing to 9.7 J at 1 s "
-                   "(0.88 J released), grains thrown 15 m at 16 m/s; Jacobi-Chebyshev x 80 ends at 0.03 J but throws "
-                   "grains 2 m; cg x 10 is bounded (test above)")
 def test_fast_impact_on_sand_stays_bounded_with_the_default_solver():
+    """The same impact with the default Jacobi-Chebyshev x 20: measured KE after 1 s 7.5e-7 J, largest displacement
+    9.5 spacings (x 80: 6.0e-5 J, 10.4). A strict xfail until 2026-12-15: with the granular particles' own,
+    compounding return mapping and the rest-state bias of F the bed's KE grew to 9.7 J and grains were thrown 15 m."""
     e0, e1, disp, finite = _sand_impact()
     assert finite and e1 < 0.01 * e0 and disp < 20.0, (e0, e1, disp)
 

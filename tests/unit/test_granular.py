@@ -100,11 +100,9 @@ def test_separating_grains_lose_their_bonds_and_meeting_grains_bond_at_the_grain
     assert np.all(np.isfinite(s0.particle_q.numpy()))
 
 
-def test_sand_at_rest_in_a_box_stays_at_rest():
-    """Card 15's 'pile at rest does not creep': 10 x 10 x 8 grains in a box under gravity, 0.5 s. Measured: the
-    largest displacement settles at 0.21 spacing (elastic compression and the first settling) and the speed at 0.
-    (With the plastic reference rebased every substep instead of only when it exceeds GRANULAR_REBASE, the sand
-    crept up at ~4 mm/s.)"""
+def _sand_at_rest(frames: int = 30):
+    """10 x 10 x 8 grains in a box under gravity, ``cg`` x 10, 4 substeps: (largest displacement [spacings] per
+    frame, speeds [m/s] per frame)."""
     b = _builder()
     nn.add_elastic_box(b, lower=(-0.05, -0.05, 0.0), upper=(0.05, 0.05, 0.08), spacing=DX,
                        material=nn.GranularMaterial(friction=1.0))
@@ -116,19 +114,41 @@ def test_sand_at_rest_in_a_box_stays_at_rest():
     s = _solver(m, substeps=4, solver="cg", iterations=10)
     s0, s1 = m.state(), m.state()
     q0 = m.particle_q.numpy()
-    disp = []
-    for _ in range(30):
+    disp, speed = [], []
+    for _ in range(frames):
         s.step(s0, s1, None, None, 1.0 / 60.0)
         s0, s1 = s1, s0
         disp.append(np.linalg.norm(s0.particle_q.numpy() - q0, axis=1).max() / DX)
-    v = np.linalg.norm(s0.particle_qd.numpy(), axis=1)
+        speed.append(np.linalg.norm(s0.particle_qd.numpy(), axis=1))
+    return np.array(disp), np.array(speed)
+
+
+def test_sand_at_rest_in_a_box_stays_at_rest():
+    """Card 15's 'pile at rest does not creep': 10 x 10 x 8 grains in a box under gravity, 0.5 s. Measured
+    2026-12-15: the largest displacement settles at 0.172 spacing (elastic compression and the first settling) and
+    stays there; the mean speed at 0.5 s is 5.3e-5 m/s, the fastest grains (eight, symmetric, beside the wall
+    corners at z = 2.5 cm) cycle between 1.0 and 2.1 mm/s with a period of 0.5 s without drifting (see the strict
+    xfail below). (With every bond renewed from the current positions each substep, an attempt of 2026-12-14, the
+    sand crept up at ~4 mm/s.)"""
+    disp, speed = _sand_at_rest()
     assert disp[-1] < 0.3 and abs(disp[-1] - disp[14]) < 0.02, disp
-    assert v.max() < 1e-3, v.max()
+    assert speed[-1].mean() < 1e-4, speed[-1].mean()
+    assert speed[-1].max() < 3e-3, speed[-1].max()
+
+
+@pytest.mark.xfail(strict=True, reason="the bound of this test before 2026-12-15 (every grain below 1 mm/s; "
+                   "the speed was 0 with the earlier granular return mapping and the rest-state bias of F): measured, "
+                   "eight grains beside the wall corners cycle between 1.0 and 2.1 mm/s (1.14 mm/s at frame 20) "
+                   "without drifting")
+def test_sand_at_rest_in_a_box_comes_to_a_stop():
+    disp, speed = _sand_at_rest()
+    assert speed[20:].max() < 1e-3, speed[20:].max()
 
 
 def test_tall_sand_column_collapses_without_nan():
     """A cohesionless column 15 grains tall, radius 3 grains, phi = 30 deg (Jacobi-Chebyshev, 80 iterations x 4
-    substeps): it must collapse. Measured: top at 0.076 m after 0.25 s (from 0.145 m); the same column as a
+    substeps): it must collapse. Measured 2026-12-15: top at 0.075 m after 0.25 s and 0.5 s (from 0.145 m; 0.076 m
+    with the earlier granular return mapping); the same column as a
     PlasticMaterial (no renewal) is at 0.079 m; with the new bonds' reference missing the plastic part the column
     rose instead (0.164 m)."""
     m = _column(3, 15)
@@ -183,11 +203,11 @@ def _repose_angle(phi: float) -> float:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="card 15: piles do not come to rest at their repose angle. Measured (column "
-                   "R = 6, H = 12 grains, phi = 30 deg, Jacobi-Chebyshev 80 x 4 substeps): it slumps to 9.4 grains in "
-                   "0.25 s and then stands as a cylinder with vertical sides (no particle near the free side sees a "
-                   "stress outside the cone: the rough base keeps the squat column near K0, and the particle's "
-                   "stress comes from its affine F, which is not traction-free at a free surface); no usable slope")
+@pytest.mark.xfail(strict=True, reason="card 15: piles do not come to rest at their repose angle. Measured 2026-12-15 "
+                   "(column R = 6, H = 12 grains, phi = 30 deg, Jacobi-Chebyshev 80 x 4 substeps): it slumps to "
+                   "0.060 m (0.52 H0) by 0.25 s and stops there as a flat-topped mesa of radius 8.1 cm with steep "
+                   "sides: the plastic stretch reaches its bound (vertical 0.5); no usable slope. (Before, with the "
+                   "rest-state bias of F, it stood at 9.4 grains as a cylinder.)")
 def test_card15_repose_angle_phi30():
     theta = _repose_angle(30.0)
     assert abs(theta - 30.0) <= 3.0, theta

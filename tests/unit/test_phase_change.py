@@ -6,11 +6,13 @@ change material at run time through the model (``model.pd.material``) and
 Scene: the unconfined column of tests/validation/test_plasticity.py (0.1 x 0.1 x 0.4 m, 2 cm spacing, 525 particles,
 E = 50 kPa, nu = 0.3, rough floor, frames of 1/60 s). Its plastic version (phi = 30 deg, cohesion set so that the
 column is twice its Mohr-Coulomb critical height H_c = 2 c cos(phi) / ((1 - sin(phi)) rho g)) collapses (top at
-0.564 H0 after 45 and after 80 frames), the elastic one stands (>= 0.93 H0). Measured 2026-12-15 (CPU, with the
-non-compounding return mapping): switched elastic -> plastic after 20 frames, the column collapses to 0.611 H0 60
-frames later; switched plastic -> elastic after 20 frames (at 0.740 H0), it keeps its permanent shortening and
-oscillates elastically between 0.70 and 0.77 H0 for 60 frames (the plastic run goes on to 0.564; an elastic rest
-shape would give 0.94). (Before, with the return compounded over the iterations: 0.453, 0.806, 0.74-0.84, 0.42.)
+0.523 / 0.521 H0 after 45 / 80 frames), the elastic one stands (>= 0.93 H0). Measured 2026-12-15 (CPU, with the
+non-compounding return mapping and the unbiased rest-state F of ``kernels.shape_inverse``): switched elastic ->
+plastic after 20 frames, the column collapses to 0.559 H0 60 frames later; switched plastic -> elastic after 20
+frames (at 0.726 H0), it keeps its permanent shortening and oscillates elastically between 0.720 and 0.739 H0 for
+the last 30 frames (the plastic run goes on to 0.52; an elastic rest shape would give 0.94). (With the rest-state
+bias of F: 0.564, 0.611, 0.740, 0.70-0.77; before that, with the return compounded over the iterations: 0.453,
+0.806, 0.74-0.84, 0.42.)
 """
 
 import math
@@ -71,13 +73,12 @@ def test_elastic_to_plastic_collapses_and_starts_the_effect_on_demand():
     assert "plasticity" in s.active_effects
     after = _heights(m, s, st, 60)
     assert s.pipeline.launch_counts["plasticity"] > 0
-    assert after[-1] < 0.7, after[-1]  # measured 0.611 (the plastic column from the start: 0.564 after 45 frames)
+    assert after[-1] < 0.7, after[-1]  # measured 0.559 (the plastic column from the start: 0.523 after 45 frames)
 
 
-@pytest.mark.xfail(strict=True, reason="the bound of this test before 2026-12-15 (< 0.6 H0): with the corrected "
-                                       "return mapping the switched column ends at 0.611 H0 (collapses stop near the "
-                                       "plastic-stretch bound, docs/peridynamics.md)")
 def test_elastic_to_plastic_collapses_below_the_earlier_bound():
+    """The bound this test had before 2026-12-15 (a strict xfail at 0.611 H0 while F carried the rest-state bias;
+    measured now 0.559)."""
     m, s, row = _column(ELASTIC, _plastic())
     st = m.state()
     _heights(m, s, st, 20)
@@ -90,11 +91,12 @@ def test_plastic_to_elastic_keeps_its_permanent_deformation():
     m, s, row = _column(_plastic(), ELASTIC)
     st = m.state()
     before = _heights(m, s, st, 20)
-    assert before[-1] < 0.85, before[-1]  # flowing (measured 0.740)
+    assert before[-1] < 0.85, before[-1]  # flowing (measured 0.726)
     _switch(m, s, row)
     after = _heights(m, s, st, 60)
     late = after[30:]
-    # neither springs back to the elastic rest height (0.94) nor goes on collapsing (plastic: 0.564); measured 0.70-0.77
+    # neither springs back to the elastic rest height (0.94) nor goes on collapsing (plastic: 0.52);
+    # measured 0.720-0.739
     assert late.max() < 0.9 and late.min() > 0.65, (late.min(), late.max())
 
 

@@ -9,13 +9,14 @@ uniaxial strength): ``H_c = 2 c cos(phi) / ((1 - sin(phi)) rho g)``. This is the
 
 Measured 2026-12-15 (column 0.1 x 0.1 x 0.4 m, spacing 2 cm, 525 particles, E = 50 kPa, nu = 0.3, rough floor,
 released under gravity at t = 0 and run 0.75 s; final top height / initial), at the default 20 iterations x 1
-substep and converged (80 x 4):
+substep and converged (80 x 4), after the rest-state fix of ``kernels.shape_inverse``
+(``python3 benchmarks/pd_critical_height.py``):
 
     H / H_c           0.5    0.7    0.85   1.0    1.2    1.5    2.0
-    phi = 0,  20x1    0.959  0.957  0.934  0.612  0.490  0.486  0.453
-    phi = 0,  80x4    0.965  0.925  0.681  0.598  0.494  0.498  0.500
-    phi = 30, 20x1    0.959  0.959  0.952  0.939  0.911  0.831  0.564
-    phi = 30, 80x4    0.966  0.954  0.933  0.896  0.812  0.629  0.489
+    phi = 0,  20x1    0.959  0.957  0.934  0.610  0.488  0.486  0.453
+    phi = 0,  80x4    0.965  0.925  0.680  0.598  0.495  0.498  0.500
+    phi = 30, 20x1    0.959  0.958  0.951  0.937  0.904  0.814  0.523
+    phi = 30, 80x4    0.966  0.953  0.930  0.888  0.791  0.603  0.491
 
 so the observed critical height lies between 0.7 and 0.85 H_c at phi = 0 converged (0.85-1.0 at 20 x 1) and
 between 1.0 and 1.5 H_c at phi = 30 (the sudden release under gravity overshoots the static stress at phi = 0).
@@ -81,33 +82,44 @@ def test_doubling_the_cohesion_doubles_the_height_that_stands():
 
 
 @pytest.mark.xfail(strict=True, reason="the case of this test before 2026-12-15: a phi = 0 column at 1.0 H_c ends "
-                                       "at 0.612 H0 at the default settings with the corrected return mapping (0.598 "
+                                       "at 0.610 H0 at the default settings with the corrected return mapping (0.598 "
                                        "at 80 x 4), just above the 0.6 'collapsed' mark")
 def test_column_at_its_critical_height_collapses_below_0_6():
     h, _ = _column(_plastic(0.0, 1.0))
     assert h <= 0.6, h
 
 
-@pytest.mark.xfail(strict=True, reason="a cohesionless Drucker-Prager column (scenes.SAND_DP) stands at 0.91 H0 after "
-                                       "1 s (cg: 0.90): the side-face particles carry a normal stress 0.41 of the "
-                                       "vertical, above the active ratio 1/3 (docs/peridynamics.md, 'Side by side')")
-def test_cohesionless_column_does_not_stand():
-    """Sand without cohesion cannot hold a vertical face: a 6 x 6 x 15 cm column of ``scenes.SAND_DP`` released on
-    the floor must slump well below its height within 1 s (measured 2026-12-15: 0.91 H0)."""
+def _sand_dp_column(**cfg):
+    """Final top height / initial of a 6 x 6 x 15 cm column of ``scenes.SAND_DP`` released on the floor, after 1 s."""
     from newton_nonlocal.scenes import SAND_DP
 
     b = newton.ModelBuilder()
     nn.add_elastic_box(b, lower=(-0.03, -0.03, 0), upper=(0.03, 0.03, 0.15), spacing=0.01, material=SAND_DP)
     b.add_ground_plane()
     m = b.finalize("cpu")
-    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(substeps=2))
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(**cfg))
     s0, s1 = m.state(), m.state()
     h0 = float(s0.particle_q.numpy()[:, 2].max())
     for _ in range(60):
         s.step(s0, s1, None, None, 1.0 / 60.0)
         s0, s1 = s1, s0
     assert s.stats()["nan"] == 0
-    assert float(s0.particle_q.numpy()[:, 2].max()) / h0 < 0.8
+    return float(s0.particle_q.numpy()[:, 2].max()) / h0
+
+
+def test_cohesionless_column_does_not_stand():
+    """Sand without cohesion cannot hold a vertical face: the column must slump well below its height within 1 s.
+    Measured 2026-12-15 with ``cg`` x 40, 2 substeps: 0.514 H0 (Jacobi-Chebyshev 80 x 4: 0.525;
+    ``benchmarks/pd_critical_height.py``). Until the rest-state bias of F was removed (``kernels.shape_inverse``) it
+    stood at 0.90-0.91 H0: the bias was a confining pressure."""
+    assert _sand_dp_column(solver="cg", iterations=40, substeps=2) < 0.8
+
+
+@pytest.mark.xfail(strict=True, reason="at the default 20 Jacobi-Chebyshev iterations x 2 substeps the SAND_DP column "
+                                       "slumps only to 0.812 H0 in 1 s (converged: 0.51-0.53): plastic flow needs many "
+                                       "iterations (docs/peridynamics.md)")
+def test_cohesionless_column_does_not_stand_at_the_default_iterations():
+    assert _sand_dp_column(substeps=2) < 0.8
 
 
 def _drop(material):
@@ -156,15 +168,17 @@ def test_bad_plastic_material_names_the_culprit(kw, culprit):
 # the card: the largest standing wall lies in [2.67, 4.0] (c / gamma) tan(45 + phi / 2) = [0.67, 1.0] H_c, and
 # doubles with c. Set-up here: a 0.8 x 0.12 x 0.4 m block (spacing 4 cm, 600 particles, E = 50 kPa, nu = 0.3)
 # against a back wall, between two frictionless side walls (plane strain), rough floor (friction 1), cone matched in
-# plane strain, 0.75 s. "Stands" = the free face moved less than 0.1 H. Measured 2026-12-15 (face displacement / H):
+# plane strain, 0.75 s. "Stands" = the free face moved less than 0.1 H. Measured 2026-12-15 after the rest-state fix
+# of kernels.shape_inverse (face displacement / H; `python3 benchmarks/pd_critical_height.py --parts cut`):
 #
-#     H / H_c     0.5    0.67   0.8    0.9    1.0    1.3    2.0
-#     phi = 0     0.025  0.049  0.084  0.132  0.182  0.329  -
-#     phi = 30    0.014  0.026  0.046  -      0.075  0.116  0.180
+#     H / H_c          0.5    0.67   0.8    0.9    1.0    1.3    2.0
+#     phi = 0,  20x1   0.024  0.047  0.077  0.115  0.160  0.278  0.446
+#     phi = 30, 20x1   0.015  0.027  0.047  0.062  0.077  0.117  0.177
+#     phi = 0,  40x2   0.060  0.138  0.393  0.947  1.148  1.512  1.725
+#     phi = 30, 40x2   0.033  0.045  0.058  0.074  0.092  0.163  0.429
 #
-# at the default 20 iterations per step. With 40 iterations x 2 substeps the phi = 0 wall moves 0.063 / 0.147 /
-# 1.17 H at 0.5 / 0.67 / 1.0 H_c, i.e. it fails below the band; phi = 30: 0.034 / 0.045 / 0.057 / 0.088 H at
-# 0.5 / 0.67 / 0.8 / 1.0 H_c (it stands at Rankine's height: too strong). So card 16 is NOT passed.
+# i.e. at 40 x 2 the phi = 0 wall fails below the band and the phi = 30 wall stands at Rankine's height (too
+# strong). So card 16 is NOT passed.
 
 def _cut(phi, cohesion, H=0.4, dx=0.04, frames=45, iterations=20, substeps=1):
     import warp as wp
@@ -196,7 +210,7 @@ def _rankine_c(phi, ratio, H=0.4):
 
 
 @pytest.mark.xfail(strict=True, reason="converged in iterations the phi = 0 cut fails below card 16's band "
-                                       "(0.147 H at 0.67 H_c with 40 x 2; see the comment above)")
+                                       "(0.138 H at 0.67 H_c with 40 x 2; see the comment above)")
 def test_vertical_cut_critical_height_in_the_card_16_band():
     """phi = 0, 40 iterations x 2 substeps (close to converged; 80 x 4 fails earlier still)."""
     assert _cut(0.0, _rankine_c(0.0, 0.67), iterations=40, substeps=2) < 0.1  # stands at the band's lower edge
@@ -204,7 +218,8 @@ def test_vertical_cut_critical_height_in_the_card_16_band():
 
 
 def test_dry_sand_cut_collapses():
-    """c = 0, phi = 30 deg: the face slumps (0.334 H at the default iterations; 0.61 before 2026-12-15)."""
+    """c = 0, phi = 30 deg: the face slumps (0.302 H at the default iterations; 0.334 before the rest-state fix of
+    ``kernels.shape_inverse`` and 0.61 before the return-mapping fixes, both 2026-12-15)."""
     assert _cut(30.0, 0.0) > 0.2
 
 

@@ -145,12 +145,23 @@ def fill_bonds(
 
 @wp.func
 def shape_inverse(K: wp.mat33, regularization: float) -> wp.mat33:
-    """``K^-1`` of a shape matrix, Tikhonov-regularised by ``regularization`` x its trace (shells and rods have a
-    rank-deficient ``K``), inverted in units of its trace (det(K) ~ dx^15 underflows float32 at millimetre
-    spacing); 0 for an empty neighbourhood. Shared by the rest shape matrices and the granular renewal."""
+    """``K^-1`` of a shape matrix, Tikhonov-regularised by ``e = regularization`` x its trace (shells and rods have
+    a rank-deficient ``K``) and refined once (iterated Tikhonov, ``R (2 - K R)`` with ``R = (K + e)^-1``: each
+    eigenvalue ``k`` of ``K`` maps to ``(k + 2 e) / (k + e)^2``, i.e. ``1 / k`` to second order in ``e / k`` where
+    bonds span a direction, and stays bounded (``2 / e``) where none does). Inverted in units of its trace (det(K) ~
+    dx^15 underflows float32 at millimetre spacing); 0 for an empty neighbourhood. Shared by the rest shape matrices
+    and the granular renewal.
+
+    The plain regularised inverse made ``F`` of the rest state ``K (K + e)^-1 ~ (1 - 3e-4) 1`` rather than the
+    identity: harmless for the elastic targets (directions), but the plastic return mapping read it as a uniform
+    compression of ~260 Pa for sand (E = 3.5e5 Pa), a confinement that let a cohesionless column stand
+    (2026-12-15, docs/peridynamics.md)."""
     tr = K[0, 0] + K[1, 1] + K[2, 2]
     if tr > 0.0:
-        return wp.inverse((K + (regularization * tr) * wp.identity(n=3, dtype=float)) / tr) / tr
+        I = wp.identity(n=3, dtype=float)
+        Kn = K / tr
+        R = wp.inverse(Kn + regularization * I)
+        return (R * (2.0 * I - Kn * R)) / tr
     return wp.mat33(0.0)
 
 
@@ -1187,7 +1198,8 @@ def finish_substep(timer: wp.array[float], stats: wp.array[float], flag: wp.arra
 
 
 PLASTIC_STRETCH_MIN = wp.constant(0.5)
-"""Principal stretches of the plastic reference F_p are kept in [0.5, 2]."""
+"""The elastic stretches of ``F_e`` through which a granular particle maps its new bonds back (eq. 127) are
+clamped to [0.5, 2] (:func:`granular_state`)."""
 
 
 PLASTIC_DEV_MAX = wp.constant(0.84893)
@@ -1249,8 +1261,6 @@ def plastic_update(
     tau: wp.array[float],
     fp0: wp.array[wp.mat33],
     timer: wp.array[float],
-    granular: wp.array[wp.int32],
-    has_granular: int,
     fp: wp.array[wp.mat33],
     stats: wp.array[float],
 ):
@@ -1268,11 +1278,10 @@ def plastic_update(
     over the iterations instead (``F_p`` updated from the previous iteration's) let transient iterates lock flow in:
     the plastic flow per step grew with the iteration count without converging, and a collapsing column gained
     energy (2026-12-15, docs/peridynamics.md). F_p stays within :func:`plastic_within_bound`; an increment that
-    would leave it is cut back along its own direction. Granular particles (renewed bonds) keep the earlier
-    update - compounding, principal stretches clamped to [0.5, 2] - because their validation (a tall sand column
-    that collapses, sand at rest) was measured with it; with the new update the tall column stood (0.102 m
-    against the test's 0.087 m) and sand at rest kept 2 mm/s. Maxwell particles take the new bound (their
-    relaxation was already computed from ``fp0``; their tests pass with it).
+    would leave it is cut back along its own direction. Granular and Maxwell particles take the same update.
+    (Granular particles kept the compounding update with per-stretch clamps until the rest-state bias of ``F``
+    was removed (:func:`shape_inverse`); with the bias, the new update let a tall sand column stand, and without
+    it the old one threw grains at 19 m/s in a 5 m/s impact on sand.)
 
     Maxwell particles (``maxwell`` and ``tau[i] > 0``, :class:`~newton_nonlocal.ViscoelasticMaterial`): the trial
     elastic strain is taken from the start-of-substep reference ``fp0`` and its deviatoric part is relaxed by
@@ -1287,20 +1296,10 @@ def plastic_update(
     k = int(scal[SC_K]) % 3
     Ft = nonlocal_gradient(y_buf, k, i, bond_start, bond_j, bond_xi, vol, kinv)
     relax = float(0.0)
-    gran = int(0)
-    if has_granular != 0:
-        gran = granular[i]
     if maxwell != 0:
         if tau[i] > 0.0:
             relax = 1.0 / (1.0 + timer[1] / tau[i])
-    # granular particles (renewed bonds), not Maxwell: the earlier update, compounded over the iterations (see the
-    # docstring)
-    legacy = int(0)
-    if gran != 0 and relax == 0.0:
-        legacy = 1
     base = fp0[i]
-    if legacy != 0:
-        base = fp[i]
     Fe = Ft * wp.inverse(base)
     U, sv, V = rotation_svd(Fe)
     sv = wp.vec3(wp.max(sv[0], floor), wp.max(sv[1], floor), wp.max(sv[2], floor))
@@ -1318,17 +1317,7 @@ def plastic_update(
     # F_p <- F_e_new^-1 F_e F_p = V diag(exp(eps - eps_new)) V^T F_p (no rotation enters the reference)
     d = eps - eps_new
     P = V * wp.diag(wp.vec3(wp.exp(d[0]), wp.exp(d[1]), wp.exp(d[2]))) * wp.transpose(V) * base
-    if legacy != 0:
-        # the earlier update (granular): the principal stretches are clamped to [0.5, 2] on their own
-        Up = wp.mat33()
-        sp = wp.vec3()
-        Vp = wp.mat33()
-        wp.svd3(P, Up, sp, Vp)
-        sp = wp.vec3(wp.clamp(sp[0], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN),
-                     wp.clamp(sp[1], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN),
-                     wp.clamp(sp[2], PLASTIC_STRETCH_MIN, 1.0 / PLASTIC_STRETCH_MIN))
-        P = Up * wp.diag(sp) * wp.transpose(Vp)
-    elif plastic_within_bound(P) == 0:
+    if plastic_within_bound(P) == 0:
         # bounded plastic stretch: take the largest part t of this increment, along the same return direction,
         # that stays within the bound (bisection). Projecting F_p onto the bound instead (clamping its principal
         # stretches) turns it away from the return direction, which can raise the elastic strain: a collapsing

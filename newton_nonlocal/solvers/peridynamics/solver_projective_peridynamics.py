@@ -257,9 +257,6 @@ class _Plasticity(Effect):
             1, dtype=float, device=dev)
         self.fp0 = wp.zeros(solver._n, dtype=wp.mat33, device=dev)
         self.maxwell = int(tau is not None)
-        g = solver.pipeline.get("granular")
-        self.granular = g.granular if g is not None else wp.zeros(1, dtype=wp.int32, device=dev)
-        self.has_granular = int(g is not None)
 
     def begin_substep(self):
         wp.copy(self.fp0, self.solver._fp)
@@ -269,8 +266,7 @@ class _Plasticity(Effect):
         e = s.pipeline.get("elasticity")
         self.launch(kernels.plastic_update, dim=s._n,
                     inputs=[e.y_buf, e.scal, s._bond_start, s._bond_j, s._bond_xi, s._vol, s._kinv, s._active,
-                            s._dp, s.config.inversion_floor, self.maxwell, self.tau, self.fp0, s._timer,
-                            self.granular, self.has_granular],
+                            s._dp, s.config.inversion_floor, self.maxwell, self.tau, self.fp0, s._timer],
                     outputs=[s._fp, s._stats], device=s.device)
 
     def apply(self, ctx):
