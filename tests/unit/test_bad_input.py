@@ -108,6 +108,23 @@ def test_2d_needs_a_plane():
         nn.SolverNonlocalSPH(b.finalize("cpu"), nn.SolverNonlocalSPH.Config(dimension=2))
 
 
+def test_a_flat_lattice_in_3d_warns():
+    """A 2D lattice stepped by the 3D solver falls freely (measured: max |v| = g t over the first 0.1 s on
+    scenes.hydrostatic_tank_2d): the solver says so and names the fix; a 3D block does not warn."""
+    import warnings
+
+    from newton_nonlocal.scenes import hydrostatic_tank_2d
+
+    b, _ = hydrostatic_tank_2d(W=0.1, H=0.05, resolution=5)
+    with pytest.warns(UserWarning, match="dimension=2"):
+        nn.SolverNonlocalSPH(b.finalize("cpu"))
+    b = newton.ModelBuilder()
+    nn.add_fluid_box(b, lower=(0, 0, 0), upper=(0.05, 0.05, 0.05), spacing=0.01, material=nn.WATER)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        nn.SolverNonlocalSPH(b.finalize("cpu"))
+
+
 def test_unsupported_shape_named():
     b = _builder()
     nn.add_fluid_box(b, lower=(0, 0, 1), upper=(0.3, 0.3, 1.3), spacing=0.1, material=nn.WATER)

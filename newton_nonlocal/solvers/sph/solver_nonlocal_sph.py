@@ -851,6 +851,14 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
                     f"SolverNonlocalSPH: 2D mode needs every fluid particle in one plane normal to axis "
                     f"{cfg.plane_axis}; coordinates span {np.ptp(ys)} m (author with dimension=2)"
                 )
+        elif int(np.sum(fluid)) > 1:
+            flat = [a for a in range(3) if np.ptp(q[fluid, a]) <= 1e-6 * max(dx, 1.0)]
+            if flat:
+                warnings.warn(
+                    f"SolverNonlocalSPH: every fluid particle lies in one plane normal to axis {flat[0]} (a 2D "
+                    "lattice?) but Config.dimension = 3: a one-layer 3D fluid has no pressure support across that "
+                    "plane (measured: the 2D tank of scenes.hydrostatic_tank_2d falls freely); for a 2D scene set "
+                    "Config(dimension=2)", stacklevel=2)
         self.h = h = cfg.support_ratio * dx
         alpha0, A0, w0, table = prototype_tables(dx, h, cfg.dimension)
         proto = kernels.Prototype()
