@@ -147,7 +147,7 @@ def test_dropped_block_keeps_a_dent_and_springs_back_below_yield():
     assert s_el._fp.shape[0] == 1  # nothing allocated per particle without a plastic material
     assert abs(h_el / 0.08 - 1.0) < 0.01, h_el  # springs back to its lattice height
     assert h_hi == pytest.approx(h_el, rel=1e-6)
-    assert h_pl < 0.95 * h_el, (h_pl, h_el)  # measured 0.0456 vs 0.0796 m (0.0655 before 2026-12-15)
+    assert h_pl < 0.95 * h_el, (h_pl, h_el)  # measured 0.0450 vs 0.0797 m (0.0456 / 0.0655 earlier on 2026-12-15)
 
 
 @pytest.mark.parametrize("kw, culprit", [
