@@ -71,10 +71,11 @@ def _sand_bed(box_density: float, particles: bool):
 
 def test_plate_pushed_into_sand_feels_a_force_that_grows_with_depth():
     """Issue 6: a 6 x 6 cm plate driven into the sand bed at 5 cm/s (frames of 1/240 s; its pose is set every frame,
-    the wrench read back). The force grows with depth (measured 4.9 / 18.8 / 31.7 N at 2 / 7 / 12 mm) and at
-    12 mm lies within a factor 2 of Terzaghi's (1943) bearing capacity of a square footing,
+    the wrench read back). The force grows with depth (measured 2026-12-15: 5.6 / 19.5 / 33.8 N at 2 / 7 / 12 mm,
+    interpolated; 4.9 / 18.8 / 31.7 before the rest-state fix of the plastic F) and at 12 mm lies within a factor 2
+    of Terzaghi's (1943) bearing capacity of a square footing,
     ``A (1.3 c N_c + gamma D N_q + 0.4 gamma B N_gamma)`` with N_q = 18.4, N_gamma = 15.7 (Meyerhof) for phi = 30
-    deg: 34 N (measured 0.94 of it). An order-of-magnitude check (the bed is only one plate width deep), not a
+    deg: 34 N (measured 1.00 of it; 0.94 before). An order-of-magnitude check (the bed is only one plate width deep), not a
     validation card."""
     import warnings
 
@@ -108,7 +109,7 @@ def test_plate_pushed_into_sand_feels_a_force_that_grows_with_depth():
 
 def test_plate_standing_on_sand_comes_to_rest():
     """Issue 6: a 0.36 kg plate (1 kPa on the sand) released on the bed sinks to a steady depth and stays (|v| < 1
-    mm/s over the last 0.1 s of 0.5 s; measured 1e-4 m/s, 1.35 mm deep). Held at its start-of-step pose it kept
+    mm/s over the last 0.1 s of 0.5 s; measured 1.1e-4 m/s, 1.31 mm deep; 1.35 mm before the rest-state fix). Held at its start-of-step pose it kept
     bouncing at +-0.05-0.09 m/s for 1 s (docs/peridynamics.md)."""
     import warnings
 
