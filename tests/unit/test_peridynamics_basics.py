@@ -198,6 +198,25 @@ def test_momentum_is_conserved_without_external_forces(solver):
     assert s.stats()["nan"] == 0
 
 
+def test_a_large_free_body_falls_at_g_with_slotted_sums():
+    """The coarse translation correction of the Jacobi solvers sums each body's residual over partial sums (one per
+    1,024 particles, up to 256) so that a large body does not put all its particles' atomics on one address (the
+    1 M-particle block of benchmarks/pd_gpu_scaling.py took 4x the step time with one). A 2,197-particle block (2
+    slots) in free fall with the default 20 sweeps moves as backward Euler's closed form: v = g h N after N steps."""
+    b = _box(material=nn.ElasticMaterial(youngs_modulus=2e5, poisson_ratio=0.3, density=1000.0), n=13, dx=0.01,
+             gravity=(0.0, 0.0, -9.81))
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    assert s._coarse_slots == 2
+    s0, s1 = m.state(), m.state()
+    for _ in range(6):
+        s.step(s0, s1, None, None, 1 / 60)
+        s0, s1 = s1, s0
+    vz = s0.particle_qd.numpy()[:, 2]
+    assert abs(vz.mean() / (-9.81 * 6 / 60) - 1.0) < 1e-3, vz.mean()
+    assert s.stats()["nan"] == 0
+
+
 # ------------------------------------------------------------------------------------------- graph capture
 def test_step_replays_from_a_graph(device):
     def run(capture):

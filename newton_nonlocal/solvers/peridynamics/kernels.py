@@ -864,6 +864,7 @@ def momentum_error(
     body: wp.array[wp.int32],
     body_free: wp.array[wp.int32],
     timer: wp.array[float],
+    slots: int,
     body_sum: wp.array[wp.vec3],
     body_den: wp.array[float],
 ):
@@ -871,7 +872,9 @@ def momentum_error(
     y*_i) + c_i (y_i - t_i)`` and ``sum_i m_i / h^2 + c_i`` (``c_i``, ``t_i``: the contact weight and target of
     the global step, 0 without contact). The bond terms cancel in pairs, so an exact solve has no such residual; a
     truncated Jacobi/Chebyshev iteration leaves almost all of it in the rigid translation, its slowest mode (a
-    free-falling stiff block fell at 7 % of g with 20 sweeps before this correction, measured)."""
+    free-falling stiff block fell at 7 % of g with 20 sweeps before this correction, measured). Body ``b``'s sums
+    are spread over ``slots`` partial sums (``b * slots + i % slots``; :func:`momentum_reduce` adds them up), so
+    that a large body's particles do not all hit one address."""
     i = wp.tid()
     if active[i] == 0:
         return
@@ -882,8 +885,22 @@ def momentum_error(
     inv_h = 1.0 / timer[1]
     m_h2 = mass[i] * inv_h * inv_h
     cw = c_weight[i]
-    wp.atomic_add(body_sum, b, m_h2 * (y - y_star[i]) + cw * (y - c_target[i]))
-    wp.atomic_add(body_den, b, m_h2 + cw)
+    k = b * slots + i % slots
+    wp.atomic_add(body_sum, k, m_h2 * (y - y_star[i]) + cw * (y - c_target[i]))
+    wp.atomic_add(body_den, k, m_h2 + cw)
+
+
+@wp.kernel
+def momentum_reduce(slots: int, body_sum: wp.array[wp.vec3], body_den: wp.array[float]):
+    """Add body ``b``'s ``slots`` partial sums of :func:`momentum_error` into its first slot."""
+    b = wp.tid()
+    s = wp.vec3(0.0)
+    d = float(0.0)
+    for k in range(slots):
+        s += body_sum[b * slots + k]
+        d += body_den[b * slots + k]
+    body_sum[b * slots] = s
+    body_den[b * slots] = d
 
 
 @wp.kernel
@@ -897,6 +914,7 @@ def momentum_fix(
     body_den: wp.array[float],
     coarse_skip: wp.array[wp.int32],
     body_contact: wp.array[wp.int32],
+    slots: int,
 ):
     """The coarse (rigid-translation) correction of each free body after a sweep: a uniform shift that zeroes its
     translational residual (it changes no bond); not for bodies beside a dynamic shape this iteration
@@ -913,7 +931,7 @@ def momentum_fix(
         return
     # the new iterate and the one before it (Chebyshev extrapolates their difference, which stays unchanged)
     k = int(scal[SC_K])
-    dy = body_sum[b] / wp.max(body_den[b], 1.0e-30)
+    dy = body_sum[b * slots] / wp.max(body_den[b * slots], 1.0e-30)
     y_buf[(k + 1) % 3, i] = y_buf[(k + 1) % 3, i] - dy
     y_buf[k % 3, i] = y_buf[k % 3, i] - dy
 

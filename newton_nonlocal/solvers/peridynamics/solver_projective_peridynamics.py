@@ -93,11 +93,14 @@ class _Elasticity(Effect):
         s._body_den.zero_()
         self.launch(kernels.momentum_error, dim=s._n,
                     inputs=[self.y_buf, self.scal, s._y_star, self.c_target, self.c_weight,
-                            s.model.particle_mass, s._active, s._body, s._body_free, s._timer],
+                            s.model.particle_mass, s._active, s._body, s._body_free, s._timer, s._coarse_slots],
                     outputs=[s._body_sum, s._body_den], device=s.device)
+        if s._coarse_slots > 1:
+            self.launch(kernels.momentum_reduce, dim=s._body_free.shape[0],
+                        inputs=[s._coarse_slots], outputs=[s._body_sum, s._body_den], device=s.device)
         self.launch(kernels.momentum_fix, dim=s._n,
                     inputs=[self.y_buf, self.scal, s._active, s._body, s._body_free, s._body_sum, s._body_den,
-                            s._coarse_skip, s._body_contact], device=s.device)
+                            s._coarse_skip, s._body_contact, s._coarse_slots], device=s.device)
 
     def _anderson(self):
         s = self.solver
@@ -681,9 +684,14 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         # body)
         self._coarse = int(cfg.conserve_momentum and not cfg.solver.startswith("cg") and self._any_free_body)
         nb = nbody if self._coarse else 1
+        # each body's sum is spread over `_coarse_slots` partial sums (particle i adds into slot i % slots) and reduced
+        # by a second kernel: one address per body took a million same-address atomics per sweep on a 1 M block
+        # (measured on an H100: 129.7 ms per step against 32.1 before the correction existed)
+        largest = int(np.max(np.bincount(body[pd]))) if self._coarse else 1
+        self._coarse_slots = int(min(256, max(1, largest // 1024)))
         self._body_free = wp.array(free[:nb], dtype=wp.int32, device=dev)
-        self._body_sum = wp.zeros(nb, dtype=wp.vec3, device=dev)
-        self._body_den = wp.zeros(nb, dtype=float, device=dev)
+        self._body_sum = wp.zeros(nb * self._coarse_slots, dtype=wp.vec3, device=dev)
+        self._body_den = wp.zeros(nb * self._coarse_slots, dtype=float, device=dev)
         self._coarse_skip = wp.zeros(nb, dtype=wp.int32, device=dev)
         self._body_contact = wp.zeros(nb, dtype=wp.int32, device=dev)
         if np.any(ns.attach_body.numpy()[pd] >= max(model.body_count, 0)):
