@@ -76,29 +76,21 @@ def column(phi: float, ratio: float, iterations: int, substeps: int) -> dict:
 
 
 def sand_column(iterations: int, substeps: int, solver: str = "jacobi_chebyshev") -> dict:
-    from newton_nonlocal.scenes import SAND_DP
+    from newton_nonlocal.scenes import sand_dp_column
 
-    b = newton.ModelBuilder()
-    nn.add_elastic_box(b, lower=(-0.03, -0.03, 0), upper=(0.03, 0.03, 0.15), spacing=0.01, material=SAND_DP)
-    b.add_ground_plane()
-    q0, q, wall, nan = _run(b, iterations, substeps, 60, solver)
+    q0, q, wall, nan = _run(sand_dp_column(), iterations, substeps, 60, solver)
     return {"case": "SAND_DP", "phi_deg": 30.0, "H_over_Hc": float("inf"), "iterations": iterations,
             "substeps": substeps, "solver": solver, "height": float(q[:, 2].max() / q0[:, 2].max()),
             "runout": float(np.abs(q[:, :2]).max() / np.abs(q0[:, :2]).max()), "wall_s": wall, "nan": nan}
 
 
 def cut(phi: float, ratio: float, iterations: int, substeps: int, dx: float = 0.04) -> dict:
+    from newton_nonlocal.scenes import vertical_cut
+
     cohesion = H * RHO * G / (ratio * 4.0 * math.tan(math.radians(45.0 + phi / 2.0)))
-    mat = nn.PlasticMaterial(youngs_modulus=5.0e4, poisson_ratio=0.3, density=RHO, friction_angle=phi,
-                             cohesion=cohesion, friction=1.0, match="plane_strain")
-    b = newton.ModelBuilder()
-    L, W, t = 2.0 * H, 3 * dx, 0.05
-    nn.add_elastic_box(b, lower=(0, 0, 0), upper=(L, W, H), spacing=dx, material=mat)
-    b.add_ground_plane()
-    for c, h in [((-t, W / 2, H), (t, W, H)), ((L / 2, -t, H), (L, t, H)), ((L / 2, W + t, H), (L, t, H))]:
-        b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2])
+    b, info = vertical_cut(phi, cohesion, H=H, spacing=dx)
     q0, q, wall, nan = _run(b, iterations, substeps, 45)
-    face = q0[:, 0] > L - dx
+    face = q0[:, 0] > info["face"]
     return {"case": "cut", "phi_deg": phi, "H_over_Hc": ratio, "iterations": iterations, "substeps": substeps,
             "solver": "jacobi_chebyshev", "height": None,
             "face_displacement": float(np.max(q[face, 0] - q0[face, 0]) / H),

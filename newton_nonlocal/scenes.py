@@ -346,6 +346,35 @@ SAND_DP = PlasticMaterial(youngs_modulus=3.5e5, poisson_ratio=0.3, density=1600.
 not the experimental granular one)."""
 
 
+def vertical_cut(phi: float, cohesion: float, *, H: float = 0.4, spacing: float = 0.04,
+                 youngs_modulus: float = 5.0e4, density: float = 1000.0):
+    """Card 16's unsupported vertical cut: a ``2 H`` x 3 spacings x ``H`` [m] block of a Drucker-Prager
+    :class:`PlasticMaterial` (friction angle ``phi`` [deg], ``cohesion`` [Pa], plane-strain matching, floor friction 1)
+    against a back wall at x = 0 between two frictionless side walls (plane strain), on the ground; its face at
+    x = 2 H is free. Returns ``(builder, info)`` with ``info["face"]``: the x above which a particle belongs to the
+    face (``tests/validation/test_plasticity.py``, ``benchmarks/pd_critical_height.py``)."""
+    mat = PlasticMaterial(youngs_modulus=youngs_modulus, poisson_ratio=0.3, density=density, friction_angle=phi,
+                          cohesion=cohesion, friction=1.0, match="plane_strain", name="cut")
+    b = newton.ModelBuilder()
+    dx = float(spacing)
+    L, W, t = 2.0 * H, 3 * dx, 0.05
+    add_elastic_box(b, lower=(0, 0, 0), upper=(L, W, H), spacing=dx, material=mat)
+    b.add_ground_plane()
+    for c, h in [((-t, W / 2, H), (t, W, H)), ((L / 2, -t, H), (L, t, H)), ((L / 2, W + t, H), (L, t, H))]:
+        b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2])
+    return b, {"face": L - dx, "H": H, "spacing": dx}
+
+
+def sand_dp_column():
+    """A 6 x 6 x 15 cm column of :data:`SAND_DP` (540 particles at 1 cm) standing on the ground, to be released: a
+    cohesionless material must not keep its vertical faces (``tests/validation/test_plasticity.py``,
+    ``benchmarks/pd_critical_height.py``). Returns the unfinalized builder."""
+    b = newton.ModelBuilder()
+    add_elastic_box(b, lower=(-0.03, -0.03, 0), upper=(0.03, 0.03, 0.15), spacing=0.01, material=SAND_DP)
+    b.add_ground_plane()
+    return b
+
+
 def sand_bed_with_plate(*, plate_density: float = 5000.0, drop: float = 0.0005, velocity: float = 0.0,
                         particles: bool = True, spacing: float = 0.01):
     """A 0.2 x 0.2 x 0.06 m bed of :data:`SAND_DP` (2,400 particles at 1 cm) in a box on the ground and a

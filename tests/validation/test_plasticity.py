@@ -91,12 +91,9 @@ def test_column_at_its_critical_height_collapses_below_0_6():
 
 def _sand_dp_column(**cfg):
     """Final top height / initial of a 6 x 6 x 15 cm column of ``scenes.SAND_DP`` released on the floor, after 1 s."""
-    from newton_nonlocal.scenes import SAND_DP
+    from newton_nonlocal.scenes import sand_dp_column
 
-    b = newton.ModelBuilder()
-    nn.add_elastic_box(b, lower=(-0.03, -0.03, 0), upper=(0.03, 0.03, 0.15), spacing=0.01, material=SAND_DP)
-    b.add_ground_plane()
-    m = b.finalize("cpu")
+    m = sand_dp_column().finalize("cpu")
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(**cfg))
     s0, s1 = m.state(), m.state()
     h0 = float(s0.particle_q.numpy()[:, 2].max())
@@ -181,16 +178,9 @@ def test_bad_plastic_material_names_the_culprit(kw, culprit):
 # strong). So card 16 is NOT passed.
 
 def _cut(phi, cohesion, H=0.4, dx=0.04, frames=45, iterations=20, substeps=1):
-    import warp as wp
+    from newton_nonlocal.scenes import vertical_cut
 
-    mat = nn.PlasticMaterial(youngs_modulus=5.0e4, poisson_ratio=0.3, density=RHO, friction_angle=phi,
-                             cohesion=cohesion, friction=1.0, match="plane_strain")
-    b = newton.ModelBuilder()
-    L, W, t = 2.0 * H, 3 * dx, 0.05
-    nn.add_elastic_box(b, lower=(0, 0, 0), upper=(L, W, H), spacing=dx, material=mat)
-    b.add_ground_plane()
-    for c, h in [((-t, W / 2, H), (t, W, H)), ((L / 2, -t, H), (L, t, H)), ((L / 2, W + t, H), (L, t, H))]:
-        b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2])
+    b, info = vertical_cut(phi, cohesion, H=H, spacing=dx)
     m = b.finalize("cpu")
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=iterations,
                                                                                   substeps=substeps))
@@ -200,7 +190,7 @@ def _cut(phi, cohesion, H=0.4, dx=0.04, frames=45, iterations=20, substeps=1):
         s.step(s0, s1, None, None, 1.0 / 60.0)
         s0, s1 = s1, s0
     assert s.stats()["nan"] == 0
-    face = q0[:, 0] > L - dx
+    face = q0[:, 0] > info["face"]
     return float(np.max(s0.particle_q.numpy()[face, 0] - q0[face, 0])) / H
 
 
