@@ -97,6 +97,19 @@ def cut(phi: float, ratio: float, iterations: int, substeps: int, dx: float = 0.
             "runout": None, "wall_s": wall, "nan": nan}
 
 
+def _grid(rows: list[dict], case: str, key: str, settings) -> list[dict]:
+    """One line per (setting, phi) of ``case``'s rows, ``key`` under the column of each H / H_c."""
+    table = []
+    for it, sub in settings:
+        for phi in (0.0, 30.0):
+            line = {"setting": f"{case} phi = {phi:g}, {it}x{sub}"}
+            for r in rows:
+                if r["case"] == case and r["phi_deg"] == phi and (r["iterations"], r["substeps"]) == (it, sub):
+                    line[f"{r['H_over_Hc']:g}"] = r[key]
+            table.append(line)
+    return table
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default=str(REPO_ROOT / "out" / "benchmarks"))
@@ -133,29 +146,14 @@ def main(argv=None) -> int:
                 print(f"  cut phi {phi:g}, H = {ratio:g} H_c, {it} x {sub}: face {r['face_displacement']:.3f} H "
                       f"({r['wall_s']:.1f} s)", flush=True)
     print()
-    # the table as in the test's docstring: rows (phi, setting), columns H / H_c
-    table = []
-    for it, sub in settings:
-        for phi in (0.0, 30.0):
-            line = {"setting": f"phi = {phi:g}, {it}x{sub}"}
-            for r in rows:
-                if r["case"] == "column" and r["phi_deg"] == phi and (r["iterations"], r["substeps"]) == (it, sub):
-                    line[f"{r['H_over_Hc']:g}"] = r["height"]
-            table.append(line)
-    if "columns" in a.parts:
-        print_table(table, [("setting", "H / H_c", "s")] + [(f"{x:g}", f"{x:g}", ".3f") for x in RATIOS])
-        print()
-    if "cut" in a.parts:
-        table = []
-        for it, sub in cut_settings:
-            for phi in (0.0, 30.0):
-                line = {"setting": f"cut phi = {phi:g}, {it}x{sub}"}
-                for r in rows:
-                    if r["case"] == "cut" and r["phi_deg"] == phi and (r["iterations"], r["substeps"]) == (it, sub):
-                        line[f"{r['H_over_Hc']:g}"] = r["face_displacement"]
-                table.append(line)
-        print_table(table, [("setting", "H / H_c (face / H)", "s")] + [(f"{x:g}", f"{x:g}", ".3f") for x in CUT_RATIOS])
-        print()
+    # the tables as in the test's docstring: rows (phi, setting), columns H / H_c
+    for part, case, key, sets, ratios, label in (("columns", "column", "height", settings, RATIOS, "H / H_c"),
+                                                 ("cut", "cut", "face_displacement", cut_settings, CUT_RATIOS,
+                                                  "H / H_c (face / H)")):
+        if part in a.parts:
+            print_table(_grid(rows, case, key, sets), [("setting", label, "s")]
+                        + [(f"{x:g}", f"{x:g}", ".3f") for x in ratios])
+            print()
     if "sand" in a.parts:
         print_table([r for r in rows if r["case"] == "SAND_DP"],
                     [("solver", "SAND_DP column: solver", "s"), ("iterations", "iterations", "d"),
