@@ -11,7 +11,8 @@ example for rigid bodies):
 Checks (CPU, measured 2026-12-15; numbers in each test): a pinned block under water feels the Archimedes force
 (card 9 b's set-up, one projection), converging with resolution; water resting on a cloth stretched across a tank
 loads it with its weight and does not pass through; a light elastic block floats near its Archimedes draft; a
-fluid blob hitting a free block hands over its momentum; absent other particles, nothing runs.
+fluid blob hitting a free block hands over its momentum; water dropped on a granular sand bed stays on it; absent
+other particles, nothing runs.
 """
 
 import warnings
@@ -159,6 +160,42 @@ def test_a_fluid_blob_hands_its_momentum_to_a_free_block():
         worst = max(worst, abs(float(px.sum()) / p0 - 1.0))
     assert float(px[blk].sum()) > 0.2 * p0
     assert worst < 0.05, worst
+
+
+def test_water_dropped_on_a_sand_bed_stays_on_it():
+    """A 10 x 6 x 10 cm water column dropped 10 cm onto a 4 cm bed of granular sand (``nn.SAND``, 1 cm grains, ``cg``
+    x 20 x 2) between walls, 0.5 s: no fluid particle gets into the bed, nothing blows up, and the sand stays put
+    (measured 2026-12-15: lowest fluid particle 4.25 cm, fastest 1.45 m/s, largest grain displacement 0.006
+    spacing; the fluid pushes the samples only normally - free slip - so it cannot drag or erode the bed,
+    docs/sph.md)."""
+    dx = 0.01
+    b = newton.ModelBuilder()
+    sand = list(nn.add_elastic_box(b, lower=(0.0, 0.0, 0.0), upper=(0.3, 0.06, 0.04), spacing=dx, material=nn.SAND))
+    nn.add_fluid_box(b, lower=(0.1, 0.0, 0.14), upper=(0.2, 0.06, 0.24), spacing=dx, material=WATER)
+    b.add_ground_plane()
+    for c, h in [((-0.05, 0.03, 0.15), (0.05, 0.08, 0.15)), ((0.35, 0.03, 0.15), (0.05, 0.08, 0.15)),
+                 ((0.15, -0.05, 0.15), (0.25, 0.05, 0.15)), ((0.15, 0.11, 0.15), (0.25, 0.05, 0.15))]:
+        b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2])
+    m = b.finalize("cpu")
+    sph = nn.SolverNonlocalSPH(m)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # GranularMaterial is experimental
+        pd = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(substeps=2, solver="cg",
+                                                                                      iterations=20))
+    assert "particle_solids" in sph.active_effects and "granular" in pd.active_effects
+    st = m.state()
+    q0 = st.particle_q.numpy().copy()
+    fluid = sph._active.numpy() == 1
+    lowest = np.inf
+    for _ in range(30):
+        _coupled_step(sph, pd, st, 1.0 / 60.0)
+        q = st.particle_q.numpy()
+        assert np.all(np.isfinite(q))
+        lowest = min(lowest, float(q[fluid, 2].min()))
+    v = np.linalg.norm(st.particle_qd.numpy(), axis=1)
+    assert lowest > 0.04, lowest  # the bed's top layer of samples is at 0.035 m
+    assert v[fluid].max() < 5.0, v[fluid].max()  # released from 0.1 m: impact at 1.4 m/s
+    assert np.linalg.norm(q[sand] - q0[sand], axis=1).max() < 0.5 * dx
 
 
 def test_particle_solids_run_only_when_the_model_has_other_particles():
