@@ -295,3 +295,28 @@ def test_box_dropped_on_a_pad_neither_tunnels_nor_gains_energy():
 def test_box_dropped_on_a_pad_at_60_fps_does_not_gain_energy():
     z, e_box, e0, inside = _box_drop(60.0)
     assert e_box.max() <= 1.01 * e0
+
+
+def _slide(solver: str) -> float:
+    """A 5 x 5 x 5 cm block (E = 0.2 MPa, Coulomb friction 0.6 against the ground) resting on the ground, sliding at
+    1 m/s; distance [m] travelled by its centre in 0.5 s (2 substeps of 1/60 s)."""
+    mat = nn.ElasticMaterial(youngs_modulus=2e5, poisson_ratio=0.3, density=1000.0, friction=0.6)
+    b = newton.ModelBuilder()
+    nn.add_elastic_box(b, lower=(0, 0, 0), upper=(0.05, 0.05, 0.05), spacing=0.01, material=mat,
+                       velocity=(1.0, 0.0, 0.0))
+    b.add_ground_plane()
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver=solver, substeps=2))
+    x0 = m.particle_q.numpy()[:, 0].mean()
+    st = _run(m, s, 30, 1.0 / 60.0)
+    assert s.stats()["nan"] == 0
+    return float(st.particle_q.numpy()[:, 0].mean() - x0)
+
+
+@pytest.mark.xfail(strict=True, reason="measured 2026-12-15: the block slides 0.130 m and stops after ~0.45 s, against "
+                   "Coulomb's v^2 / (2 mu g) = 0.085 m in 0.17 s: the friction of finalize bounds each contact "
+                   "particle's slip by its own blocked weight (its inertial prediction), not by the normal force it "
+                   "carries for the particles above it, so a body's friction is a fraction of mu times its weight")
+def test_sliding_block_stops_at_the_coulomb_distance():
+    d = _slide("jacobi_chebyshev")
+    assert abs(d / (1.0 / (2 * 0.6 * 9.81)) - 1.0) < 0.1, d
