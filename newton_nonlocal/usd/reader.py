@@ -104,8 +104,8 @@ class ImportedScene:
 
 
 # ----------------------------------------------------------------------------------------------------- helpers
-_SOLVER_OF_MODEL = {"fluid": "sph", "elastic": "pd", "cloth": "pd", "rod": "pd", "plastic": "pd", "viscoelastic": "pd"}
-_NOT_RELEASED = {"granular"}
+_SOLVER_OF_MODEL = {"fluid": "sph", "elastic": "pd", "cloth": "pd", "rod": "pd", "plastic": "pd", "granular": "pd",
+                    "viscoelastic": "pd"}
 _BODY_TYPES = S.BODY_PRIM_TYPES
 
 
@@ -288,7 +288,7 @@ def _solver_config(scene_prim, prefix: str, cls, overrides: dict):
 
 
 def _make_material(prim, model: str):
-    from ..materials import ElasticMaterial, FluidMaterial, PlasticMaterial, ViscoelasticMaterial
+    from ..materials import ElasticMaterial, FluidMaterial, GranularMaterial, PlasticMaterial, ViscoelasticMaterial
 
     name = prim.GetName()
     try:
@@ -300,9 +300,10 @@ def _make_material(prim, model: str):
                   density=_get(prim, _MAT["density"]), damping=_get(prim, _MAT["damping"]),
                   deviatoric_fraction=_get(prim, _MAT["deviatoricFraction"]), friction=_get(prim, _MAT["friction"]),
                   critical_stretch=_get(prim, _MAT["criticalStretch"]), name=name)
-        if model == "plastic":
-            return PlasticMaterial(**kw, friction_angle=_get(prim, _MAT["frictionAngle"]),
-                                   cohesion=_get(prim, _MAT["cohesion"]), match=_get(prim, _MAT["dpMatch"]))
+        if model in ("plastic", "granular"):
+            cls = PlasticMaterial if model == "plastic" else GranularMaterial
+            return cls(**kw, friction_angle=_get(prim, _MAT["frictionAngle"]), cohesion=_get(prim, _MAT["cohesion"]),
+                       match=_get(prim, _MAT["dpMatch"]))
         if model == "viscoelastic":
             return ViscoelasticMaterial(**kw, viscosity=_get(prim, _MAT["viscosity"], required=True))
         return ElasticMaterial(**kw)
@@ -415,10 +416,6 @@ def import_usd(source, builder=None, *, particle_budget: int | None = None, rigi
         if str(m.GetPath()) not in materials:
             _check_unknown(m, S.MATERIAL_ATTRS, "NonlocalParticleMaterialAPI")
             model = _get(m, _MAT["model"], required=True)
-            if model in _NOT_RELEASED:
-                raise UsdSceneError(f"{m.GetPath()}: nonlocal:model = {model!r} is declared by the schema but its solver "
-                                    "is not released yet (sand is planned); "
-                                    f"supported: {sorted(_SOLVER_OF_MODEL)}")
             materials[str(m.GetPath())] = (model, _make_material(m, model))
 
     # ---- Newton imports bodies, joints and colliders; our prims are kept out

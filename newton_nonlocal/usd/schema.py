@@ -73,10 +73,10 @@ SCENE_ATTRS = (
 )
 
 MATERIAL_MODELS = ("fluid", "elastic", "cloth", "rod", "plastic", "granular", "viscoelastic")
-"""Tokens of ``nonlocal:model``. granular is declared for authoring; its solver is not released in USD yet and
-importing it raises an error naming the material. plastic is a Drucker-Prager solid
-(:class:`~newton_nonlocal.PlasticMaterial`), viscoelastic a Maxwell fluid (:class:`~newton_nonlocal.ViscoelasticMaterial`,
-experimental; its ``viscosity`` must be authored)."""
+"""Tokens of ``nonlocal:model``. plastic is a Drucker-Prager solid (:class:`~newton_nonlocal.PlasticMaterial`),
+granular the same yield with bonds renewed every substep (:class:`~newton_nonlocal.GranularMaterial`, experimental;
+the schema's fallbacks apply where nothing is authored, not ``nn.SAND``'s values), viscoelastic a Maxwell fluid
+(:class:`~newton_nonlocal.ViscoelasticMaterial`, experimental; its ``viscosity`` must be authored)."""
 
 MATERIAL_ATTRS = (
     SchemaAttr("model", "token", None, "-", "Material model (required).", tokens=MATERIAL_MODELS),
@@ -87,24 +87,24 @@ MATERIAL_ATTRS = (
                "surface-tension kernel. Experimental: see docs/surface.md for what holds."),
     SchemaAttr("diffusivity", "float", 0.0, "m^2/s", "Fick diffusion coefficient into other miscible fluids (fluid); "
                "two fluids mix only if both are > 0 (harmonic mean); 0 = immiscible, runs no mixing kernel."),
-    SchemaAttr("youngsModulus", "float", 1.0e6, "Pa", "Young's modulus E (elastic, cloth, rod, plastic, "
-               "viscoelastic)."),
+    SchemaAttr("youngsModulus", "float", 1.0e6, "Pa", "Young's modulus E (elastic, cloth, rod, plastic, granular, "
+               "viscoelastic; sand like nn.SAND: 3.5e5)."),
     SchemaAttr("poissonsRatio", "float", 0.25, "-", "Poisson's ratio in (-1, 0.5) (elastic, cloth, rod, plastic, "
-               "viscoelastic)."),
+               "granular, viscoelastic)."),
     SchemaAttr("damping", "float", 0.0, "s", "Stiffness-proportional damping time (elastic, cloth, rod, plastic, "
-               "viscoelastic)."),
+               "granular, viscoelastic)."),
     SchemaAttr("deviatoricFraction", "float", 2.0 / 3.0, "-", "Share of the deviatoric term in the bond stiffness, "
-               "in [0, 1]; sets bending stiffness of shells and rods (elastic, cloth, rod, plastic)."),
+               "in [0, 1]; sets bending stiffness of shells and rods (elastic, cloth, rod, plastic, granular)."),
     SchemaAttr("friction", "float", 0.5, "-", "Coulomb friction against solids and other bodies (elastic, cloth, "
                "rod, plastic, granular, viscoelastic)."),
     SchemaAttr("criticalStretch", "float", 0.0, "-", "Fracture: a bond stretched beyond this relative elongation "
                "breaks for good; 0 = unbreakable (elastic, cloth, rod, plastic)."),
-    SchemaAttr("frictionAngle", "float", 30.0, "deg", "Mohr-Coulomb friction angle in [0, 60) (plastic: the "
-               "Drucker-Prager cone, matched as `dpMatch` says; granular: not released yet)."),
-    SchemaAttr("cohesion", "float", 0.0, "Pa", "Mohr-Coulomb cohesion >= 0 (plastic; granular, wet sand: not "
-               "released yet). Uniaxial compressive strength 2 c cos(phi) / (1 - sin(phi))."),
+    SchemaAttr("frictionAngle", "float", 30.0, "deg", "Mohr-Coulomb friction angle in [0, 60) (plastic, granular: "
+               "the Drucker-Prager cone, matched as `dpMatch` says)."),
+    SchemaAttr("cohesion", "float", 0.0, "Pa", "Mohr-Coulomb cohesion >= 0 (plastic, granular; the saturation of "
+               "wet sand is not built). Uniaxial compressive strength 2 c cos(phi) / (1 - sin(phi))."),
     SchemaAttr("dpMatch", "token", "compression", "-", "How the Drucker-Prager cone is matched to Mohr-Coulomb "
-               "(plastic): compression (outer cone; columns, piles, impacts) or plane_strain (walls, cuts, footings).",
+               "(plastic, granular): compression (outer cone; columns, piles, impacts) or plane_strain (walls, cuts, footings).",
                tokens=("compression", "plane_strain")),
 )
 

@@ -292,10 +292,27 @@ def test_missing_material_model(tmp_path):
         import_usd(_minimal(tmp_path, bad))
 
 
-def test_not_yet_released_model_is_refused_by_name(tmp_path):
-    with pytest.raises(UsdSceneError, match=r"/World/Looks/M: nonlocal:model = 'granular' is declared by the schema "
-                                            r"but its solver is not released yet"):
-        import_usd(_minimal(tmp_path, model="granular"))
+def test_granular_material_from_usd(tmp_path):
+    """nonlocal:model = granular reaches GranularMaterial (experimental; released in USD 2026-12-15, refused by name
+    before): the solver runs the plasticity and granular effects on it with the authored cone and steps without NaN;
+    fracture is refused naming the prim."""
+    import warnings
+
+    from newton_nonlocal.usd import SceneRunner
+
+    kw = {"youngsModulus": 3.5e5, "poissonsRatio": 0.3, "density": 1600.0, "frictionAngle": 35.0, "friction": 0.6}
+    scene = import_usd(_minimal(tmp_path, model="granular", material_kw=kw))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the experimental-material warning
+        runner = SceneRunner(scene, "cpu")
+    pd = runner.solvers["pd"]
+    assert {"granular", "plasticity"} <= set(pd.active_effects)
+    assert pd.pipeline.get("plasticity").maxwell == 0
+    runner.step()
+    assert pd.stats()["nan"] == 0
+    assert pd._granular_mask.all()
+    with pytest.raises(UsdSceneError, match=r"/World/Looks/M: .*critical_stretch"):
+        import_usd(_minimal(tmp_path, name="frac.usda", model="granular", material_kw=dict(kw, criticalStretch=0.1)))
 
 
 @pytest.mark.parametrize("spacing", [0.0, -0.01])
