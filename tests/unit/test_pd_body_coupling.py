@@ -121,3 +121,36 @@ def test_plate_standing_on_sand_comes_to_rest():
     depth = 0.06 - (hist[-1][0][2] - 0.01)
     assert np.abs(vz).max() < 1.0e-3, vz
     assert 0.0 < depth < 0.005, depth
+
+
+def test_replicated_worlds_of_plate_on_sand_do_not_interact():
+    """Issue 6's replicated worlds: two copies of the plate-on-sand scene placed in the *same* place as separate
+    worlds (``ModelBuilder.replicate``, zero spacing) step exactly like one world alone: the sand, the plate and its
+    push never see the other world (overlapping copies would collide and blow up if they did). The lagged loop at
+    240 steps/s, 0.2 s."""
+    import warnings
+
+    def models(copies):
+        out = []
+        for particles in (True, False):
+            one = sand_bed_with_plate(plate_density=5000.0, particles=particles)
+            if copies == 1:
+                out.append(one.finalize("cpu"))
+            else:
+                b = newton.ModelBuilder()
+                b.replicate(one, copies)
+                out.append(b.finalize("cpu"))
+        return out
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the plasticity substeps advice
+        pd1, sp1, _ = run_lagged(*models(1), 48, 240.0)
+        pd2, sp2, _ = run_lagged(*models(2), 48, 240.0)
+    n = sp1.particle_q.shape[0]
+    q1, q2 = sp1.particle_q.numpy(), sp2.particle_q.numpy()
+    assert sp2.particle_q.shape[0] == 2 * n and pd2.stats()["nan"] == 0
+    b1, b2 = sp1.body_q.numpy(), sp2.body_q.numpy()
+    assert abs(b1[0, 2] - 0.07) < 0.01  # the plate rests on the bed's top (0.06 m + half its 2 cm)
+    for w in range(2):
+        np.testing.assert_allclose(q2[w * n:(w + 1) * n], q1, atol=1e-6)
+        np.testing.assert_allclose(b2[w], b1[0], atol=1e-6)
