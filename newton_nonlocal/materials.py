@@ -249,8 +249,8 @@ class GranularMaterial(PlasticMaterial):
     never shorter than 0.9 spacing (the grain size). Grains of different bodies bond with each other. Cohesionless
     by default (``cohesion = 0``). Measured (docs/peridynamics.md): sand at rest in a box stays at rest and a tall
     column collapses, but a squat column squashes as a whole into a flat-topped mesa: piles do not yet come to rest
-    at their angle of repose (validation card 15 fails). The thesis' density-dependent stiffness and saturation (eq. 128-130) and its
-    dry-sand freezing (eq. 131) are not implemented.
+    at their angle of repose (validation card 15 fails). The thesis' density-dependent stiffness and saturation
+    (eq. 128-130) are not implemented, nor is its dry-sand freezing (eq. 131; tried, it froze a column at rest).
 
     Defaults: dry sand, bulk density 1600 kg/m^3, E = 3.5e5 Pa and nu = 0.3 (the numerical stiffness of Klar et
     al. 2016's sand; a stiffer grain skeleton needs more iterations), friction angle 30 deg, Coulomb friction 0.6
