@@ -5,10 +5,12 @@ from __future__ import annotations
 import csv
 import datetime as _dt
 import hashlib
+import io
 import json
 import math
 import os
 import platform
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -173,3 +175,17 @@ def accuracy_cost_plot(path: Path, points: list[tuple[str, float, float]], *, xl
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+_UNITS = {"B": 1, "KB": 1024, "MB": 1024**2, "GB": 1024**3}
+
+
+def live_bytes(tracker, device: str) -> int:
+    """Live bytes the tracker reports on ``device`` ('cpu' or 'cuda:0'); its report is text, in binary units."""
+    f = io.StringIO()
+    tracker.report(file=f, max_items=0)
+    text = f.getvalue()
+    block = text.split("Live allocations:", 1)[1] if "Live allocations:" in text else ""
+    name = "cpu" if device == "cpu" else device
+    m = re.search(rf"^\s*{re.escape(name)}\s+\d+\s+\(([\d.]+)\s*([KMG]?B)\)", block, re.M)
+    return int(float(m.group(1)) * _UNITS[m.group(2)]) if m else 0

@@ -28,6 +28,8 @@ import warp as wp
 import newton
 import newton_nonlocal as nn
 
+from _common import live_bytes  # noqa: E402
+
 
 def build(n_target: int, device):
     # fluid block of aspect 1 : 1 : 2 against the -x wall of a 4 x 1 x 2.5 (block units) tank
@@ -56,11 +58,14 @@ def run_size(n_target: int, frames: int, device) -> dict:
     dev = wp.get_device(device)
     free0 = dev.free_memory if dev.is_cuda else 0
     t0 = time.perf_counter()
-    b, dx = build(n_target, device)
-    model = b.finalize(device)
-    solver = nn.SolverNonlocalSPH(model)
-    s0, s1 = model.state(), model.state()
-    wp.synchronize()
+    with wp.ScopedMemoryTracker("build", print=False) as tracker:
+        b, dx = build(n_target, device)
+        model = b.finalize(device)
+        nn.free_unused_model_buffers(model)  # Newton's particle BVH and hash grid (no solver here reads them)
+        solver = nn.SolverNonlocalSPH(model)
+        s0, s1 = model.state(), model.state()
+        wp.synchronize()
+        allocated = live_bytes(tracker, str(dev))
     build_s = time.perf_counter() - t0
     free1 = dev.free_memory if dev.is_cuda else 0
     n = model.particle_count
@@ -128,6 +133,7 @@ def run_size(n_target: int, frames: int, device) -> dict:
         "matvec_ms": 1e3 * mv_s,
         "matvec_GBps": _matvec_bytes(solver) / mv_s / 1e9,
         "device_bytes_per_particle": (free0 - free1) / n if dev.is_cuda else float("nan"),
+        "allocated_bytes_per_particle": allocated / n,
         "solver_bytes_per_particle": mem["per_particle"],
         "frames_timed": len(per_frame) * 2,
         "nan": int(solver.stats()["nan_particles"]),
@@ -153,7 +159,8 @@ def main():
               f"{r['substeps_per_frame']:4.1f} substeps  {r['ms_per_substep']:7.2f} ms/substep  "
               f"{r['cg_iterations_per_substep']:5.1f} CG it/substep  density err {100 * r['mean_density_error']:.3f} %  "
               f"matvec {r['matvec_ms']:.3f} ms = {r['matvec_GBps']:.0f} GB/s  "
-              f"{r['device_bytes_per_particle']:.0f} B/particle (device)  {r['solver_bytes_per_particle']:.0f} B (solver)",
+              f"{r['device_bytes_per_particle']:.0f} B/particle (device)  {r['allocated_bytes_per_particle']:.0f} B "
+              f"(allocated)  {r['solver_bytes_per_particle']:.0f} B (solver)",
               flush=True)
     dev = wp.get_device(device)
     meta = {"device": dev.name, "device_alias": dev.alias, "total_memory": getattr(dev, "total_memory", 0),

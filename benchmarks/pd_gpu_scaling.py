@@ -24,7 +24,7 @@ import warp as wp
 import newton
 import newton_nonlocal as nn
 
-from _common import machine_info, print_table, write_csv, write_json  # noqa: E402
+from _common import live_bytes, machine_info, print_table, write_csv, write_json  # noqa: E402
 
 
 def build(n_target: int):
@@ -49,10 +49,14 @@ def run_size(n_target: int, frames: int, iterations: int, device) -> dict:
     dev = wp.get_device(device)
     free0 = dev.free_memory if dev.is_cuda else 0
     t0 = time.perf_counter()
-    model = build(n_target).finalize(device)
-    solver = nn.SolverProjectivePeridynamics(model, nn.SolverProjectivePeridynamics.Config(iterations=iterations))
-    s0, s1 = model.state(), model.state()
-    wp.synchronize()
+    with wp.ScopedMemoryTracker("build", print=False) as tracker:
+        model = build(n_target).finalize(device)
+        nn.free_unused_model_buffers(model)  # Newton's particle BVH and hash grid (no solver here reads them)
+        solver = nn.SolverProjectivePeridynamics(model,
+                                                 nn.SolverProjectivePeridynamics.Config(iterations=iterations))
+        s0, s1 = model.state(), model.state()
+        wp.synchronize()
+        allocated = live_bytes(tracker, str(dev))
     build_s = time.perf_counter() - t0
     free1 = dev.free_memory if dev.is_cuda else 0
     dt = 1.0 / 60.0
@@ -105,6 +109,7 @@ def run_size(n_target: int, frames: int, iterations: int, device) -> dict:
         "jacobi_sweep_ms": 1e3 * sweep_s,
         "jacobi_sweep_GBps": _sweep_bytes(solver) / sweep_s / 1e9,
         "device_bytes_per_particle": (free0 - free1) / n if dev.is_cuda else float("nan"),
+        "allocated_bytes_per_particle": allocated / n,
         "solver_bytes_per_particle": mem["per_particle"],
         "nan": st["nan"],
         "graph_captured": graph is not None,
@@ -130,6 +135,7 @@ def main():
     cols = [("particles", "particles", "d"), ("bonds_per_particle", "bonds/p", ".1f"),
             ("ms_per_step_median", "ms/step", ".3f"), ("jacobi_sweep_ms", "sweep ms", ".3f"),
             ("jacobi_sweep_GBps", "sweep GB/s", ".0f"), ("device_bytes_per_particle", "dev B/p", ".0f"),
+            ("allocated_bytes_per_particle", "alloc B/p", ".0f"),
             ("solver_bytes_per_particle", "solver B/p", ".0f")]
     print_table(rows, cols)
     info = machine_info()

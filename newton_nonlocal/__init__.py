@@ -20,6 +20,7 @@ from .authoring import (
     elastic_material_row,
     pin_particles,
 )
+from .core.effects import free_unused_model_buffers
 from .coupling import ParticleMirror
 from .materials import (
     CLOTH,
@@ -65,5 +66,6 @@ __all__ = [
     "add_rod",
     "attach_particles",
     "elastic_material_row",
+    "free_unused_model_buffers",
     "pin_particles",
 ]

@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import warp as wp
 
-__all__ = ["Effect", "Pipeline"]
+__all__ = ["Effect", "Pipeline", "free_unused_model_buffers"]
 
 
 class Effect:
@@ -57,6 +57,33 @@ def model_array_ptrs(model) -> set[int]:
             if isinstance(a, wp.array) and a.ptr is not None:
                 ptrs.add(a.ptr)
     return ptrs
+
+
+def free_unused_model_buffers(model, *, keep_particle_grid: bool = False,
+                              keep_particle_bvh: bool = False) -> tuple[str, ...]:
+    """Release the particle search structures that :meth:`newton.ModelBuilder.finalize` builds for Newton's own
+    solvers and sensors, which neither solver of this package reads; returns the names of the released members.
+
+    * ``model.bvh_particles`` (and ``bvh_particles_group_roots``): a BVH over the particles, read only by Newton's
+      camera sensor; about 105 B per particle (bounds, groups and nodes; measured with Warp's memory tracker,
+      ``benchmarks/memory_profile.py``).
+    * ``model.particle_grid``: a 128^3 ``wp.HashGrid`` (16 MB whatever the scene, more once reserved), used by
+      Newton's particle-particle contacts (``SolverSemiImplicit``, ``SolverXPBD``); setting it to None is Newton's
+      documented way to switch those contacts off.
+
+    Call it after ``finalize`` and before the states and solvers are made, on a model whose particles no Newton
+    particle solver or camera sensor uses (pass ``keep_*`` for what you still need).
+    :class:`~newton_nonlocal.usd.runner.SceneRunner` calls it (its rigid solver runs on a model without particles).
+    """
+    released = []
+    if not keep_particle_bvh and getattr(model, "bvh_particles", None) is not None:
+        model.bvh_particles = None
+        model.bvh_particles_group_roots = None
+        released += ["bvh_particles", "bvh_particles_group_roots"]
+    if not keep_particle_grid and getattr(model, "particle_grid", None) is not None:
+        model.particle_grid = None
+        released.append("particle_grid")
+    return tuple(released)
 
 
 def solver_memory(solver, pipeline, model, n: int, refs=()) -> dict:

@@ -44,6 +44,7 @@ class SceneRunner:
     def __init__(self, scene, device=None):
         import newton
 
+        from ..core.effects import free_unused_model_buffers
         from ..solvers import SolverNonlocalSPH, SolverProjectivePeridynamics
 
         self.scene = scene
@@ -51,6 +52,7 @@ class SceneRunner:
         self.fps = float(scene.settings["fps"])
         self.dt = 1.0 / self.fps
         self.model = scene.builder.finalize(self.device)
+        free_unused_model_buffers(self.model)  # Newton's particle BVH and hash grid: no solver here reads them
         self.solvers = {}
         if scene.sph_config is not None:
             self.solvers["sph"] = SolverNonlocalSPH(self.model, scene.sph_config)
