@@ -18,7 +18,11 @@ Writes memory_profile.json / .csv / .png under ``--out``.
 from __future__ import annotations
 
 import argparse
+import gc
+import json
 import os
+import subprocess
+import tempfile
 import sys
 from pathlib import Path
 
@@ -33,6 +37,8 @@ def profile(which: str, size: float, device: str) -> dict:
     import gpu_scaling
     import pd_gpu_scaling
 
+    gc.collect()
+    wp.synchronize()
     with wp.ScopedMemoryTracker("profile", print=False) as tr:
         base = live_bytes(tr, device)
         if which == "sph":
@@ -78,13 +84,29 @@ def main():
     ap.add_argument("--size", type=float, default=1e5, help="target particle count")
     ap.add_argument("--device", default=None)
     ap.add_argument("--out", default=os.environ.get("OUT", "out/benchmarks"))
+    ap.add_argument("--quiet", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     wp.config.log_level = wp.LOG_WARNING
     device = a.device or ("cuda:0" if wp.get_cuda_device_count() else "cpu")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    results = [profile(w, a.size, device) for w in a.solver]
+    if len(a.solver) == 1:
+        results = [profile(a.solver[0], a.size, device)]
+    else:
+        # one fresh process per solver: in one process the tracker's counts of a later solver moved by tens of
+        # MB per stage with what the earlier one left to the garbage collector (measured: pd "model" -178 B/p)
+        results = []
+        for w in a.solver:
+            with tempfile.TemporaryDirectory() as tmp:
+                subprocess.run([sys.executable, __file__, "--solver", w, "--size", str(a.size), "--device", device,
+                                "--out", tmp, "--quiet"], check=True)
+                results += json.loads((Path(tmp) / "memory_profile.json").read_text())["results"]
     rows = [r for res in results for r in res["rows"]]
+    info = machine_info()
+    info["device"] = str(wp.get_device(device).name)
+    write_json(out / "memory_profile.json", {"machine": info, "size": a.size, "results": results})
+    if a.quiet:
+        return
     print_table(rows, [("solver", "solver", "s"), ("stage", "stage", "s"), ("bytes", "bytes", "d"),
                        ("bytes_per_particle", "B / particle", ".1f")])
     for res in results:
@@ -92,9 +114,6 @@ def main():
               f"{res['rows'][-1]['bytes_per_particle']:.0f} B/p (solver's own accounting "
               f"{res['solver_own_accounting_B_per_particle']:.0f} B/p); largest scene in 80 GB ~ "
               f"{res['largest_scene_80GB'] / 1e6:.0f} M particles", flush=True)
-    info = machine_info()
-    info["device"] = str(wp.get_device(device).name)
-    write_json(out / "memory_profile.json", {"machine": info, "size": a.size, "results": results})
     write_csv(out / "memory_profile.csv", rows, list(rows[0].keys()))
     try:
         import matplotlib

@@ -99,3 +99,34 @@ def test_replicated_worlds_do_not_interact():
     for i in range(m.particle_count):
         assert np.all(w[nbr[start[i]: start[i] + n[i]]] == w[i])
     assert n.max() <= 32  # within 2.2 spacings a lattice point has 32 neighbours; two overlapping worlds would give 65
+
+
+def test_released_newton_particle_buffers_change_nothing(device):
+    """``free_unused_model_buffers`` drops Newton's particle BVH (camera sensor only) and particle hash grid
+    (Newton's particle-particle contacts); neither solver reads them, so a step is bit-identical without them."""
+    ref, freed = _blob(1.0e-3, device), _blob(1.0e-3, device)
+    assert freed.bvh_particles is not None and freed.particle_grid is not None
+    assert nn.free_unused_model_buffers(freed) == ("bvh_particles", "bvh_particles_group_roots", "particle_grid")
+    assert freed.bvh_particles is None and freed.particle_grid is None
+    assert nn.free_unused_model_buffers(freed) == ()  # nothing left to release
+    kept = _blob(0.0, device)
+    assert nn.free_unused_model_buffers(kept, keep_particle_grid=True, keep_particle_bvh=True) == ()
+    out = []
+    for m in (ref, freed):
+        s = nn.SolverNonlocalSPH(m)
+        st0, st1 = m.state(), m.state()
+        for _ in range(2):
+            s.step(st0, st1, None, None, 1e-3)
+            st0, st1 = st1, st0
+        out.append(st0.particle_q.numpy())
+    np.testing.assert_array_equal(out[0], out[1])
+    # the peridynamics solver steps without them too
+    b = newton.ModelBuilder()
+    nn.add_elastic_box(b, lower=(0, 0, 0.1), upper=(0.04, 0.04, 0.14), spacing=0.01, material=nn.ElasticMaterial())
+    b.add_ground_plane()
+    m = b.finalize(device)
+    nn.free_unused_model_buffers(m)
+    s = nn.SolverProjectivePeridynamics(m)
+    st0, st1 = m.state(), m.state()
+    s.step(st0, st1, m.control(), None, 1.0 / 60.0)
+    assert s.stats()["nan"] == 0 and np.isfinite(st1.particle_q.numpy()).all()

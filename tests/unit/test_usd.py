@@ -132,6 +132,7 @@ def test_round_trip_author_import_simulate_export_reopen(tmp_path):
 
     runner = SceneRunner(scene, "cpu")
     assert set(runner.effects) == {"sph", "pd"}
+    assert runner.model.bvh_particles is None and runner.model.particle_grid is None  # released, unread
     out = tmp_path / "anim" / "out.usda"
     ex = SceneExporter(scene, runner, str(out))
     ex.write_frame()
