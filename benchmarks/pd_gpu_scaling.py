@@ -85,6 +85,7 @@ def run_size(n_target: int, frames: int, iterations: int, device) -> dict:
     args = dict(dim=solver._n, device=dev,
                 inputs=[e.y_buf, e.scal, solver._x_n, solver._y_star, solver._bond_start, solver._bond_j,
                         solver._bond_xi, solver._vol, solver._coef, solver._damp, e.F, e.G, e.c_target, e.c_weight,
+                        e.c_normal, e.c_tw, e.c_force,
                         model.particle_mass, model.particle_inv_mass, solver._active, solver._timer, solver._fp,
                         solver._plastic, solver._gamma, solver._stats])
     from newton_nonlocal.solvers.peridynamics import kernels as K

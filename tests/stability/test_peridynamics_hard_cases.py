@@ -185,10 +185,11 @@ def test_cloth_drapes_over_a_sphere_without_tunnelling():
     assert x[:, 2].max() > 0.09 and x[:, 2].min() < 0.05  # draped: centre on top, edges hang down
 
 
-@pytest.mark.xfail(strict=True, reason="the draped cloth's largest nearest-neighbour stretch is 5.12 % after 1.5 s "
+@pytest.mark.xfail(strict=True, reason="the draped cloth's largest nearest-neighbour stretch is 7.67 % after 1.5 s "
                    "(its weight strains it by ~6e-3 at E = 0.1 MPa): the 20 Jacobi sweeps leave the hanging edges "
-                   "stretched; measured 2026-12-15, since the coarse translation correction lets the cloth fall at g "
-                   "(before, it fell at a few per cent of g and stayed below 5 %)")
+                   "stretched; measured 2026-12-24 with friction in the solve (the patch on the sphere sticks while "
+                   "the edges pull), 5.12 % before it, since 2026-12-15 when the coarse translation correction let the "
+                   "cloth fall at g (before that it fell at a few per cent of g and stayed below 5 %)")
 def test_draped_cloth_is_not_overstretched():
     s, X, x = _drape()
     d0 = np.linalg.norm(X[:, None] - X[None], axis=2)
@@ -297,9 +298,10 @@ def test_box_dropped_on_a_pad_at_60_fps_does_not_gain_energy():
     assert e_box.max() <= 1.01 * e0
 
 
-def _slide(solver: str) -> float:
+def _slide(solver: str) -> tuple[float, float]:
     """A 5 x 5 x 5 cm block (E = 0.2 MPa, Coulomb friction 0.6 against the ground) resting on the ground, sliding at
-    1 m/s; distance [m] travelled by its centre in 0.5 s (2 substeps of 1/60 s)."""
+    1 m/s; distance [m] travelled by its centre in 1 s (2 substeps of 1/60 s) and its largest particle speed then
+    [m/s]."""
     mat = nn.ElasticMaterial(youngs_modulus=2e5, poisson_ratio=0.3, density=1000.0, friction=0.6)
     b = newton.ModelBuilder()
     nn.add_elastic_box(b, lower=(0, 0, 0), upper=(0.05, 0.05, 0.05), spacing=0.01, material=mat,
@@ -308,15 +310,74 @@ def _slide(solver: str) -> float:
     m = b.finalize("cpu")
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver=solver, substeps=2))
     x0 = m.particle_q.numpy()[:, 0].mean()
-    st = _run(m, s, 30, 1.0 / 60.0)
+    st = _run(m, s, 60, 1.0 / 60.0)
     assert s.stats()["nan"] == 0
-    return float(st.particle_q.numpy()[:, 0].mean() - x0)
+    return float(st.particle_q.numpy()[:, 0].mean() - x0), float(np.abs(st.particle_qd.numpy()).max())
 
 
-@pytest.mark.xfail(strict=True, reason="measured 2026-12-15: the block slides 0.130 m and stops after ~0.45 s, against "
-                   "Coulomb's v^2 / (2 mu g) = 0.085 m in 0.17 s: the friction of finalize bounds each contact "
-                   "particle's slip by its own blocked weight (its inertial prediction), not by the normal force it "
-                   "carries for the particles above it, so a body's friction is a fraction of mu times its weight")
-def test_sliding_block_stops_at_the_coulomb_distance():
-    d = _slide("jacobi_chebyshev")
+@pytest.mark.parametrize("solver", ["jacobi_chebyshev", "cg"])
+def test_sliding_block_stops_at_the_coulomb_distance(solver):
+    """Coulomb: v^2 / (2 mu g) = 0.0849 m in 0.17 s. Friction is part of the solve, under each free body's
+    measured contact load (shared by its contact particles), so the whole block feels mu times its weight;
+    measured 0.0872 m (Jacobi-Chebyshev) and 0.0875 m (cg), +3 %: the load lags one substep, so the first substep
+    bounds friction by each contact particle's own weight; at rest at 1 s (largest particle speed 1.4 mm/s with
+    Jacobi-Chebyshev, per-particle stick decisions at rest on flat ground; 0 with cg; with Jacobi-Chebyshev the
+    block rocks elastically at up to 5 cm/s for ~0.3 s after it stops).
+    Before (friction bounded by each contact particle's own weight, tangentially sticky contact constraint) the
+    block slid 0.130 m."""
+    d, vmax = _slide(solver)
     assert abs(d / (1.0 / (2 * 0.6 * 9.81)) - 1.0) < 0.1, d
+    assert vmax < 0.005, vmax  # stopped, no stick-slip dither
+
+
+def _incline(theta_deg: float, mu: float, solver: str, T: float = 0.5):
+    """The 5 cm block of :func:`_slide` (friction ``mu``) released at rest on a static box tilted by ``theta_deg``
+    about y (a tilted contact normal: every axis of the contact terms couples). Returns the centre's travel down
+    the slope [m], its mean downhill speed [m/s] and the largest particle speed relative to the mean [m/s] after
+    ``T`` s of 1/60 s steps (2 substeps)."""
+    th = np.radians(theta_deg)
+    n, t, yv = np.array([np.sin(th), 0, np.cos(th)]), np.array([np.cos(th), 0, -np.sin(th)]), np.array([0, 1.0, 0])
+    ax = (np.arange(5) + 0.5) * 0.01
+    U, V, W = np.meshgrid(ax - 0.025, ax - 0.025, ax, indexing="ij")
+    pos = U.reshape(-1, 1) * t + V.reshape(-1, 1) * yv + W.reshape(-1, 1) * n
+    b = newton.ModelBuilder()
+    nn.add_elastic_particles(b, pos, spacing=0.01, material=nn.ElasticMaterial(
+        youngs_modulus=2e5, poisson_ratio=0.3, density=1000.0, friction=mu))
+    b.add_shape_box(body=-1, xform=wp.transform(wp.vec3(*(-0.05 * n)), wp.quat_from_axis_angle(wp.vec3(0, 1, 0), float(th))),
+                    hx=1.0, hy=1.0, hz=0.05)
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver=solver, substeps=2))
+    x0 = m.particle_q.numpy().mean(0)
+    st = _run(m, s, int(round(T * 60)), 1.0 / 60.0)
+    assert s.stats()["nan"] == 0
+    x, v = st.particle_q.numpy(), st.particle_qd.numpy()
+    return float((x.mean(0) - x0) @ t), float(v.mean(0) @ t), float(np.abs(v - v.mean(0)).max())
+
+
+@pytest.mark.parametrize("solver", ["jacobi_chebyshev", "cg"])
+@pytest.mark.parametrize("theta, mu", [(20.0, 0.0), (30.0, 0.2)])
+def test_block_slides_down_an_incline_at_coulombs_acceleration(theta, mu, solver):
+    """Released on a slope steeper than its friction angle the block accelerates at g (sin theta - mu cos theta):
+    0.419 m and 1.678 m/s after 0.5 s at 20 degrees without friction, 0.401 m and 1.603 m/s at 30 degrees with mu =
+    0.2. Measured (2026-12-24, both solvers): 0.426 m / 1.678 m/s and 0.413 m / 1.614 m/s (the travel is +1.7 % from
+    the explicit position update over 60 substeps, +3 % with friction, whose first substep has only each contact
+    particle's own weight as normal force), rigid (no particle off the mean by 1 mm/s). Before friction moved into the solve, the frictionless block slid 0.023 m: the
+    contact constraint held particles tangentially too, a hidden friction."""
+    d, v, dv = _incline(theta, mu, solver)
+    th = np.radians(theta)
+    a = 9.81 * (np.sin(th) - mu * np.cos(th))
+    assert abs(d / (0.5 * a * 0.25) - 1.0) < 0.05, d
+    assert abs(v / (a * 0.5) - 1.0) < 0.02, v
+    assert dv < 0.005, dv
+
+
+@pytest.mark.parametrize("solver", ["jacobi_chebyshev", "cg"])
+def test_block_rests_on_an_incline_within_its_friction_cone(solver):
+    """tan 20 deg = 0.36 < mu = 0.6: the block stays put. Measured (2026-12-24): 0.2 mm of creep in the first
+    substep (a body's contact load is measured one substep late; its first substep in contact bounds friction by each
+    contact particle's own weight), then at rest, with both solvers. Sticking particles keep sticking while the
+    body's load is inside the cone: decided per particle from the penalty force of the truncated Jacobi-Chebyshev
+    iteration, the block crept 0.037 m and tipped onto its front edge."""
+    d, v, dv = _incline(20.0, 0.6, solver)
+    assert abs(d) < 0.002, d
+    assert abs(v) < 0.002 and dv < 0.002, (v, dv)

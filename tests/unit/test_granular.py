@@ -136,11 +136,9 @@ def test_sand_at_rest_in_a_box_stays_at_rest():
     assert speed[-1].max() < 3e-3, speed[-1].max()
 
 
-@pytest.mark.xfail(strict=True, reason="the bound of this test before 2026-12-15 (every grain below 1 mm/s; "
-                   "the speed was 0 with the earlier granular return mapping and the rest-state bias of F): measured, "
-                   "eight grains beside the wall corners cycle between 1.0 and 2.1 mm/s (1.14 mm/s at frame 20) "
-                   "without drifting")
 def test_sand_at_rest_in_a_box_comes_to_a_stop():
+    """Every grain below 1 mm/s from frame 20 on. Measured 2026-12-24 (friction in the solve): 0.56 mm/s at most
+    (strict xfail from 2026-12-15 to then: eight grains beside the wall corners cycled between 1.0 and 2.1 mm/s)."""
     disp, speed = _sand_at_rest()
     assert speed[20:].max() < 1e-3, speed[20:].max()
 

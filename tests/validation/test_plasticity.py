@@ -81,10 +81,10 @@ def test_doubling_the_cohesion_doubles_the_height_that_stands():
     assert h_weak <= 0.6 and h_strong >= 0.9, (h_weak, h_strong)
 
 
-@pytest.mark.xfail(strict=True, reason="the case of this test before 2026-12-15: a phi = 0 column at 1.0 H_c ends "
-                                       "at 0.610 H0 at the default settings with the corrected return mapping (0.598 "
-                                       "at 80 x 4), just above the 0.6 'collapsed' mark")
 def test_column_at_its_critical_height_collapses_below_0_6():
+    """A phi = 0 column at 1.0 H_c collapses. Measured 2026-12-24 (friction in the solve): 0.598 H0 at the default
+    settings, on a frictionless floor 0.608; with the contact patch held as a whole it stood at 0.900 (cg 40 x 2:
+    0.886). Strict xfail before (0.610 with the earlier friction)."""
     h, _ = _column(_plastic(0.0, 1.0))
     assert h <= 0.6, h
 
@@ -106,16 +106,16 @@ def _sand_dp_column(**cfg):
 
 def test_cohesionless_column_does_not_stand():
     """Sand without cohesion cannot hold a vertical face: the column must slump well below its height within 1 s.
-    Measured 2026-12-15 with ``cg`` x 40, 2 substeps: 0.514 H0 (Jacobi-Chebyshev 80 x 4: 0.525;
+    Measured 2026-12-15 with ``cg`` x 40, 2 substeps: 0.514 H0 (0.513 on 2026-12-24) (Jacobi-Chebyshev 80 x 4: 0.525;
     ``benchmarks/pd_critical_height.py``). Until the rest-state bias of F was removed (``kernels.shape_inverse``) it
     stood at 0.90-0.91 H0: the bias was a confining pressure."""
     assert _sand_dp_column(solver="cg", iterations=40, substeps=2) < 0.8
 
 
-@pytest.mark.xfail(strict=True, reason="at the default 20 Jacobi-Chebyshev iterations x 2 substeps the SAND_DP column "
-                                       "slumps only to 0.812 H0 in 1 s (converged: 0.51-0.53): plastic flow needs many "
-                                       "iterations (docs/peridynamics.md)")
 def test_cohesionless_column_does_not_stand_at_the_default_iterations():
+    """At the default 20 Jacobi-Chebyshev iterations x 2 substeps. Measured 2026-12-24 (friction in the solve): 0.533
+    H0 (converged: 0.51-0.53). Strict xfail before, at 0.812: the earlier friction's contact constraint also held
+    particles tangentially, a hidden base friction that plastic flow at few iterations could not overcome."""
     assert _sand_dp_column(substeps=2) < 0.8
 
 

@@ -32,6 +32,14 @@ ST_NAN, ST_INVERTED, ST_ITER, ST_CONTACTS, ST_UPDATE, ST_SUBSTEPS, ST_PLASTIC, S
 # iteration scalars: 0 iteration k, 1 omega, 2 max update of the last iteration [m]
 SC_K, SC_OMEGA, SC_UPDATE = 0, 1, 2
 
+FRICTION_BAND = wp.constant(1.25)
+# a free body's contact patch sticks as a whole while the body's tangential load is inside the friction cone and
+# larger than this fraction of it (a body loaded tangentially as a whole: a slope, a push); below it (at rest on
+# flat ground, a column spreading on its base) each particle decides alone (see local_step)
+HOLD_FRACTION = wp.constant(0.1)
+"""A particle within this many radii of a shape is in its contact patch for friction (the patch of a resting
+elastic block is its bottom layer)."""
+
 
 
 
@@ -270,10 +278,19 @@ def local_step(
     body_mass: wp.array[float],
     body: wp.array[wp.int32],
     coarse: int,
+    fric: wp.array[float],
+    y_star: wp.array[wp.vec3],
+    f_load: wp.array[wp.vec3],
+    f_count: wp.array[wp.vec3],
+    f_free: wp.array[wp.int32],
+    f_slots: int,
     F_out: wp.array[wp.mat33],
     G_out: wp.array[wp.mat33],
     c_target: wp.array[wp.vec3],
     c_weight: wp.array[float],
+    c_normal: wp.array[wp.vec3],
+    c_tw: wp.array[float],
+    c_force: wp.array[wp.vec3],
     coarse_skip: wp.array[wp.int32],
     stats: wp.array[float],
 ):
@@ -319,10 +336,15 @@ def local_step(
     G_out[i] = G
     cw = float(0.0)
     ct = yi
+    cn = wp.vec3(0.0)
+    ctw = float(0.0)
+    cfo = wp.vec3(0.0)
+    x0 = x_n[i]
+    vsc = wp.vec3(0.0)
+    touch = int(0)
+    ri = radius[i]
+    wi = world[i]
     if collide[i] != 0 and inv_mass[i] > 0.0 and shapes.count > 0:
-        x0 = x_n[i]
-        ri = radius[i]
-        wi = world[i]
         reach = wp.length(yi - x0) + ri
         for k in range(shapes.count):
             if couple != 0 and dynamic_shape(shapes, body_mass, k) >= 0:
@@ -340,10 +362,34 @@ def local_step(
             if hit != 0 and d < ri * (1.0 + contact_margin):
                 p = p + wp.max(ri - d, 0.0) * n
                 cw = 1.0
+                cn = n
+                vsc = vs
+                touch = 1
             elif wp.length_sq(p - ct) > 0.0:
                 cw = 1.0
+                cn = wp.normalize(p - ct)
+                touch = 0
             ct = p
-        if cw > 0.0:
+        # friction: a particle within FRICTION_BAND radii of a static or kinematic shape is in the contact patch,
+        # engaged in the normal constraint or not (a resting particle at exactly its clearance is engaged every
+        # other iteration, which took 5 of 25 contacts of a sliding block out of the friction; measured)
+        fri = int(0)
+        if fric[i] > 0.0 and f_slots > 0 and collide[i] != 0 and inv_mass[i] > 0.0:
+            if touch != 0:
+                fri = 1
+            else:
+                for k in range(shapes.count):
+                    if couple != 0 and dynamic_shape(shapes, body_mass, k) >= 0:
+                        continue
+                    hf, df, nf, vf = shape_query(shapes, k, yi, wi, ri * FRICTION_BAND, eps)
+                    if hf != 0:
+                        fri = 1
+                        if cw == 0.0:
+                            cn = nf
+                            ct = yi
+                        vsc = vf
+                        break
+        if cw > 0.0 or fri != 0:
             inv_h = 1.0 / h
             diag = mass[i] * inv_h * inv_h
             for b in range(bond_start[i], bond_start[i + 1]):
@@ -353,9 +399,39 @@ def local_step(
                 r = wp.length(bond_xi[b])
                 w = 2.0 * vol[i] * vol[j] / (r * r)
                 diag += w * (coef_sum(cf) * (1.0 + damp[i] * inv_h) + coef_sum(coef[j]) * (1.0 + damp[j] * inv_h))
-            cw = contact_weight * diag
+            wc = contact_weight * diag
+            if cw > 0.0:
+                cw = wc
+            if fri != 0:
+                lam = float(0.0)
+                hold = int(-1)
+                b = body[i]
+                k0 = b * f_slots
+                if f_free[b] != 0 and f_count[k0][0] > 0.0:
+                    # the body's contact load of the last substep, shared by its contact particles
+                    fl = f_load[k0]
+                    fn = wp.max(0.0, wp.dot(fl, cn))
+                    lam = fn / f_count[k0][0]
+                    # sticking particles keep sticking while the body's tangential load is inside the cone (and
+                    # above HOLD_FRACTION of it): decided per particle from its penalty force, which a truncated
+                    # iteration makes noise (~1e3 x the weight), a block on a 20 degree slope with mu = 0.6 crept
+                    # and tipped. Always held instead, a patch never slips in part: a phi = 0 column at its critical
+                    # height on a mu = 0.8 floor stood at 0.89 H0 (cg, converged; 0.62 per particle, 0.60 on a
+                    # frictionless floor) and six plastic, granular and viscoelastic flow tests failed (2026-12-24)
+                    ft = wp.length(fl - wp.dot(fl, cn) * cn)
+                    if ft > HOLD_FRACTION * fric[i] * fn:
+                        hold = int(ft <= fric[i] * fn)
+                else:
+                    # kinematic or attached particles carry part of the load, and a free body without a measured
+                    # load (its first substep in contact) gets at least this: the particle's own blocked motion
+                    lam = mass[i] * inv_h * inv_h * wp.max(0.0, -wp.dot(y_star[i] - x0 - h * vsc, cn))
+                ct, ctw, cfo = contact_friction(wc, cn, ct, yi, x0 + h * vsc, fric[i], lam, c_tw[i], c_force[i],
+                                                hold)
     c_target[i] = ct
     c_weight[i] = cw
+    c_normal[i] = cn
+    c_tw[i] = ctw
+    c_force[i] = cfo
 
 
 @wp.func
@@ -401,6 +477,70 @@ def bond_rhs(
     return ai * (1.0 + di) + aj * (1.0 + dj), ti + tj
 
 
+@wp.func
+def contact_force(cw: float, ctw: float, n: wp.vec3, f: wp.vec3, d: wp.vec3) -> wp.vec3:
+    """Force of a particle's contact terms at ``y``, with ``d = p - y`` (``p``: the contact target): the normal
+    penalty ``cw (n . d) n`` (the constraint ``cw/2 (n . (y - p))^2``: it never holds a particle back
+    tangentially), the sticking penalty ``ctw (d - (n . d) n)`` and the sliding friction force ``f`` (one of the
+    two is zero; :func:`contact_friction`) [N]."""
+    dn = wp.dot(n, d) * n
+    return cw * dn + ctw * (d - dn) + f
+
+
+@wp.func
+def contact_diag(cw: float, ctw: float, n: wp.vec3) -> wp.vec3:
+    """Diagonal of the contact terms' matrix ``cw n n^T + ctw (I - n n^T)``, per axis."""
+    nn = wp.cw_mul(n, n)
+    return cw * nn + ctw * (wp.vec3(1.0) - nn)
+
+
+@wp.func
+def contact_matrix(cw: float, ctw: float, n: wp.vec3) -> wp.mat33:
+    """The contact terms' matrix ``cw n n^T + ctw (I - n n^T)``."""
+    nn = wp.outer(n, n)
+    return cw * nn + ctw * (wp.identity(n=3, dtype=float) - nn)
+
+
+@wp.func
+def contact_solve(diag: float, cw: float, ctw: float, n: wp.vec3, f: wp.vec3, rhs: wp.vec3,
+                  p: wp.vec3) -> wp.vec3:
+    """``y`` with ``(diag I + cw n n^T + ctw (I - n n^T)) y = rhs + contact_force(cw, ctw, n, f, p)``
+    (Sherman-Morrison; ``|n| = 1`` or ``cw = ctw = 0``)."""
+    b = rhs + contact_force(cw, ctw, n, f, p)
+    a = diag + ctw
+    return (b - ((cw - ctw) / (diag + cw) * wp.dot(n, b)) * n) / a
+
+
+@wp.func
+def contact_friction(w: float, n: wp.vec3, p: wp.vec3, y: wp.vec3, stick: wp.vec3, mu: float, lam: float,
+                     was_stuck: float, f_prev: wp.vec3, hold: int):
+    """Coulomb friction inside the solve for a particle at iterate ``y`` in a shape's contact patch (normal ``n``,
+    target ``p``; ``stick``: where it would be had it moved with the shape, ``x_n + h v_shape``) under the normal
+    force ``lam`` [N] (the caller passes the body's load: the contact penalty's own force ``w n . (p - y)`` is no
+    estimate of it, in a stiff body ``w`` is ~10x the bond stiffness and turns the iterate's error into forces
+    ~1e4 x the weight, measured).
+
+    An active set with memory, re-decided at every local step: a sticking particle (``was_stuck``) keeps sticking
+    while ``hold`` is 1 (its body's measured load is inside the cone; 0: it slides; -1: no body load, then while its
+    sticking penalty ``w |slip_t|`` is within ``mu lam``); a sliding one sticks once its slip has turned
+    past the sticking point (``slip_t . f_prev > 0``: the friction force ``f_prev`` overshot) or is within the cone.
+    Sticking: the target takes the tangential part of ``stick``, tangential weight ``w``. Sliding: the force ``-mu
+    lam slip_t / |slip_t|``, weight 0 (a bang-bang choice at every iterate instead, by the cone test alone, dithered
+    a block at rest at +-0.04 m/s, measured). Returns ``(target, tangential weight, force)``."""
+    slip = y - stick
+    st = slip - wp.dot(slip, n) * n
+    lt = wp.length(st)
+    stuck = w * lt <= mu * lam
+    if was_stuck != 0.0 and hold >= 0:
+        stuck = hold != 0
+    if was_stuck == 0.0 and wp.dot(st, f_prev) > 0.0:
+        stuck = True
+    if stuck or lt <= 0.0:
+        dp = stick - p
+        return p + dp - wp.dot(dp, n) * n, w, wp.vec3(0.0)
+    return p, 0.0, (-mu * lam / lt) * st
+
+
 @wp.kernel
 def jacobi_step(
     y_buf: wp.array2d[wp.vec3],
@@ -417,6 +557,9 @@ def jacobi_step(
     G: wp.array[wp.mat33],
     c_target: wp.array[wp.vec3],
     c_weight: wp.array[float],
+    c_normal: wp.array[wp.vec3],
+    c_tw: wp.array[float],
+    c_force: wp.array[wp.vec3],
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
@@ -453,8 +596,7 @@ def jacobi_step(
         Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h, fp, plastic)
         diag += Kij
         rhs += Kij * yj - t
-    cw = c_weight[i]
-    y_hat = (rhs + cw * c_target[i]) / (diag + cw)
+    y_hat = contact_solve(diag, c_weight[i], c_tw[i], c_normal[i], c_force[i], rhs, c_target[i])
     omega = scal[SC_OMEGA]
     y_new = omega * (gamma * (y_hat - yi) + yi - y_buf[p, i]) + y_buf[p, i]
     if not (wp.isfinite(y_new[0]) and wp.isfinite(y_new[1]) and wp.isfinite(y_new[2])):
@@ -612,12 +754,12 @@ def finalize(
     inv_mass: wp.array[float],
     radius: wp.array[float],
     fric: wp.array[float],
+    c_tw: wp.array[float],
     world: wp.array[wp.int32],
     shapes: ShapeSet,
     eps: float,
     timer: wp.array[float],
     drag: float,
-    body: wp.array[wp.int32],
     couple: int,
     mass: wp.array[float],
     body_mass: wp.array[float],
@@ -626,11 +768,16 @@ def finalize(
     stats: wp.array[float],
     impulse: wp.array[wp.spatial_vector],
 ):
-    """Swept collision of the step's path (no tunnelling), Coulomb friction against solids and the velocity
-    update ``v = (y - x_n) / (h (1 + h drag))`` (``drag`` [1/s]: optional mass-proportional damping). With
-    ``couple``, what a dynamic body's shape does to the particle (its projection and friction, ``m dy / h``) is
-    added with the opposite sign to the body's ``impulse`` (linear, angular about its centre of mass) [N s,
-    N m s]: the reaction, exact and pairwise."""
+    """Swept collision of the step's path (no tunnelling) and the velocity update ``v = (y - x_n) / (h (1 + h
+    drag))`` (``drag`` [1/s]: optional mass-proportional damping).
+
+    Friction against static and kinematic shapes is part of the solve (:func:`contact_friction`); here a particle
+    the solve left *sticking* (``c_tw > 0``) has the slip of its penalty removed, so that static friction holds
+    exactly (the penalty alone lets a loaded particle creep by ``f / w`` a step). Shapes of dynamic bodies under
+    ``couple`` are not in the solve: their projection and a Coulomb friction bounded by the particle's own blocked
+    normal motion (its inertial prediction ``y*`` against where the shape left it) happen here, and what the shape
+    does to the particle (``m dy / h``) is added with the opposite sign to the body's ``impulse`` (linear, angular
+    about its centre of mass) [N s, N m s]: the reaction, exact and pairwise."""
     i = wp.tid()
     h = timer[1]
     if active[i] == 0:
@@ -653,17 +800,90 @@ def finalize(
                 continue
             if d < radius[i]:
                 y = y + (radius[i] - d) * n
-            # Coulomb friction: normal motion blocked this step bounds the tangential slip removed
-            free = y_star[i] - x0 - h * vs
-            blocked = wp.max(0.0, -wp.dot(free, n)) - wp.max(0.0, -wp.dot(y - x0 - h * vs, n))
             rel = y - x0 - h * vs
             rt = rel - wp.dot(rel, n) * n
             lt = wp.length(rt)
-            if lt > 1.0e-12 and blocked > 0.0:
-                y = y - wp.min(1.0, fric[i] * blocked / lt) * rt
+            if couple != 0 and dynamic_shape(shapes, body_mass, k) >= 0:
+                # Coulomb friction: normal motion blocked this step bounds the tangential slip removed
+                free = y_star[i] - x0 - h * vs
+                blocked = wp.max(0.0, -wp.dot(free, n)) - wp.max(0.0, -wp.dot(rel, n))
+                if lt > 1.0e-12 and blocked > 0.0:
+                    y = y - wp.min(1.0, fric[i] * blocked / lt) * rt
+            elif c_tw[i] > 0.0:
+                y = y - rt  # static friction held in the solve: no creep
             push_body(shapes, body_mass, k, couple, mass[i], y - y_before, h, y, impulse)
     x_out[i] = y
     v_out[i] = (y - x0) / (h * (1.0 + h * drag))
+
+
+@wp.kernel
+def friction_load_solve(
+    y_buf: wp.array2d[wp.vec3],
+    scal: wp.array[float],
+    y_star: wp.array[wp.vec3],
+    mass: wp.array[float],
+    active: wp.array[wp.int32],
+    body: wp.array[wp.int32],
+    f_free: wp.array[wp.int32],
+    timer: wp.array[float],
+    slots: int,
+    load: wp.array[wp.vec3],
+):
+    """First half of a free body's contact load [N], after the elasticity solve and before self-contact (so that
+    other bodies' pushes do not count as load): ``sum_i m_i (y_i - y*_i) / h^2``; the bond forces cancel in that
+    sum, so it holds at any iteration count. In newtons, not ``kg m``: the next substep may have another ``h`` (the
+    CFL substep count grows with speed; a load read with the new ``h`` made a block sliding down a 30 degree
+    incline stick at once, measured). Body ``b``'s sums go to slot ``b * slots + i % slots``."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    b = body[i]
+    if f_free[b] == 0:
+        return
+    y = y_buf[int(scal[SC_K]) % 3, i]
+    inv_h = 1.0 / timer[1]
+    wp.atomic_add(load, b * slots + i % slots, (mass[i] * inv_h * inv_h) * (y - y_star[i]))
+
+
+@wp.kernel
+def friction_load_contacts(
+    y_buf: wp.array2d[wp.vec3],
+    scal: wp.array[float],
+    x_out: wp.array[wp.vec3],
+    active: wp.array[wp.int32],
+    collide: wp.array[wp.int32],
+    inv_mass: wp.array[float],
+    radius: wp.array[float],
+    world: wp.array[wp.int32],
+    shapes: ShapeSet,
+    eps: float,
+    mass: wp.array[float],
+    body: wp.array[wp.int32],
+    f_free: wp.array[wp.int32],
+    timer: wp.array[float],
+    slots: int,
+    load: wp.array[wp.vec3],
+    count: wp.array[wp.vec3],
+):
+    """Second half of a free body's contact load [N], after :func:`finalize`: what the shapes' projection added,
+    ``sum_i m_i (x_i - y_i) / h^2``, and the number of its particles within ``FRICTION_BAND`` radii of a shape
+    (in ``count[.][0]``). The next substep's local steps read ``load`` as the body's normal load."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    b = body[i]
+    if f_free[b] == 0:
+        return
+    y = x_out[i]
+    slot = b * slots + i % slots
+    inv_h = 1.0 / timer[1]
+    wp.atomic_add(load, slot, (mass[i] * inv_h * inv_h) * (y - y_buf[int(scal[SC_K]) % 3, i]))
+    if collide[i] != 0 and inv_mass[i] > 0.0:
+        for k in range(shapes.count):
+            hit, dist, n, vs = shape_query(shapes, k, y, world[i], radius[i] * FRICTION_BAND, eps)
+            if hit != 0:
+                wp.atomic_add(count, slot, wp.vec3(1.0, 0.0, 0.0))
+                break
 
 
 # ----------------------------------------------------------------------------- exact solve (CG) and residual
@@ -685,6 +905,9 @@ def global_rhs(
     G: wp.array[wp.mat33],
     c_target: wp.array[wp.vec3],
     c_weight: wp.array[float],
+    c_normal: wp.array[wp.vec3],
+    c_tw: wp.array[float],
+    c_force: wp.array[wp.vec3],
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
@@ -706,6 +929,7 @@ def global_rhs(
     fixed = active[i] == 0 or inv_mass[i] == 0.0
     rhs = wp.vec3(0.0)
     diag = float(1.0)
+    dc = wp.vec3(0.0)
     if not fixed:
         inv_h = 1.0 / h
         m_h2 = mass[i] * inv_h * inv_h
@@ -720,12 +944,13 @@ def global_rhs(
             Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h, fp, plastic)
             diag += Kij
             rhs += Kij * (yj - yi) - t
-        diag += c_weight[i]
-        rhs += c_weight[i] * (c_target[i] - yi)
+        n = c_normal[i]
+        rhs += contact_force(c_weight[i], c_tw[i], n, c_force[i], c_target[i] - yi)
+        dc = contact_diag(c_weight[i], c_tw[i], n)
     for d in range(3):
         b_out[3 * i + d] = rhs[d]
         x_out[3 * i + d] = 0.0
-        diag_inv[3 * i + d] = 1.0 / diag
+        diag_inv[3 * i + d] = 1.0 / (diag + dc[d])
 
 
 @wp.kernel
@@ -737,6 +962,9 @@ def global_matvec(
     coef: wp.array[wp.vec4],
     damp: wp.array[float],
     c_weight: wp.array[float],
+    c_normal: wp.array[wp.vec3],
+    c_tw: wp.array[float],
+    c_force: wp.array[wp.vec3],
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
@@ -756,8 +984,8 @@ def global_matvec(
         ax = xi3
     else:
         inv_h = 1.0 / h
-        diag = mass[i] * inv_h * inv_h + c_weight[i]
-        off = wp.vec3(0.0)
+        diag = mass[i] * inv_h * inv_h
+        off = -contact_force(c_weight[i], c_tw[i], c_normal[i], wp.vec3(0.0), xi3)
         for b in range(bond_start[i], bond_start[i + 1]):
             j = bond_j[b]
             if j == i:  # broken bond
@@ -804,6 +1032,9 @@ def residual_and_energy(
     G: wp.array[wp.mat33],
     c_target: wp.array[wp.vec3],
     c_weight: wp.array[float],
+    c_normal: wp.array[wp.vec3],
+    c_tw: wp.array[float],
+    c_force: wp.array[wp.vec3],
     mass: wp.array[float],
     inv_mass: wp.array[float],
     active: wp.array[wp.int32],
@@ -822,7 +1053,7 @@ def residual_and_energy(
     yi = y_buf[c, i]
     inv_h = 1.0 / h
     m_h2 = mass[i] * inv_h * inv_h
-    res = m_h2 * (yi - y_star[i]) + c_weight[i] * (yi - c_target[i])
+    res = m_h2 * (yi - y_star[i]) - contact_force(c_weight[i], c_tw[i], c_normal[i], c_force[i], c_target[i] - yi)
     e = float(0.0)
     ci = coef[i]
     Fi = F[i]
@@ -859,6 +1090,9 @@ def momentum_error(
     y_star: wp.array[wp.vec3],
     c_target: wp.array[wp.vec3],
     c_weight: wp.array[float],
+    c_normal: wp.array[wp.vec3],
+    c_tw: wp.array[float],
+    c_force: wp.array[wp.vec3],
     mass: wp.array[float],
     active: wp.array[wp.int32],
     body: wp.array[wp.int32],
@@ -866,11 +1100,11 @@ def momentum_error(
     timer: wp.array[float],
     slots: int,
     body_sum: wp.array[wp.vec3],
-    body_den: wp.array[float],
+    body_den: wp.array[wp.mat33],
 ):
     """Per free body, the translational residual of the global step and its diagonal: ``sum_i m_i / h^2 (y_i -
-    y*_i) + c_i (y_i - t_i)`` and ``sum_i m_i / h^2 + c_i`` (``c_i``, ``t_i``: the contact weight and target of
-    the global step, 0 without contact). The bond terms cancel in pairs, so an exact solve has no such residual; a
+    y*_i) - contact_force_i`` and its matrix ``sum_i m_i / h^2 I + contact_matrix_i`` (``c_i``,
+    ``t_i``, ``n_i``: the contact weight, target and normal of the global step, 0 without contact). The bond terms cancel in pairs, so an exact solve has no such residual; a
     truncated Jacobi/Chebyshev iteration leaves almost all of it in the rigid translation, its slowest mode (a
     free-falling stiff block fell at 7 % of g with 20 sweeps before this correction, measured). Body ``b``'s sums
     are spread over ``slots`` partial sums (``b * slots + i % slots``; :func:`momentum_reduce` adds them up), so
@@ -886,16 +1120,31 @@ def momentum_error(
     m_h2 = mass[i] * inv_h * inv_h
     cw = c_weight[i]
     k = b * slots + i % slots
-    wp.atomic_add(body_sum, k, m_h2 * (y - y_star[i]) + cw * (y - c_target[i]))
-    wp.atomic_add(body_den, k, m_h2 + cw)
+    n = c_normal[i]
+    ctw = c_tw[i]
+    wp.atomic_add(body_sum, k, m_h2 * (y - y_star[i]) - contact_force(cw, ctw, n, c_force[i], c_target[i] - y))
+    wp.atomic_add(body_den, k, m_h2 * wp.identity(n=3, dtype=float) + contact_matrix(cw, ctw, n))
 
 
 @wp.kernel
-def momentum_reduce(slots: int, body_sum: wp.array[wp.vec3], body_den: wp.array[float]):
+def momentum_reduce(slots: int, body_sum: wp.array[wp.vec3], body_den: wp.array[wp.vec3]):
+    """Add body ``b``'s ``slots`` partial sums of the friction load and particle count into its first slot."""
+    b = wp.tid()
+    s = wp.vec3(0.0)
+    d = wp.vec3(0.0)
+    for k in range(slots):
+        s += body_sum[b * slots + k]
+        d += body_den[b * slots + k]
+    body_sum[b * slots] = s
+    body_den[b * slots] = d
+
+
+@wp.kernel
+def momentum_reduce_mat(slots: int, body_sum: wp.array[wp.vec3], body_den: wp.array[wp.mat33]):
     """Add body ``b``'s ``slots`` partial sums of :func:`momentum_error` into its first slot."""
     b = wp.tid()
     s = wp.vec3(0.0)
-    d = float(0.0)
+    d = wp.mat33(0.0)
     for k in range(slots):
         s += body_sum[b * slots + k]
         d += body_den[b * slots + k]
@@ -911,7 +1160,7 @@ def momentum_fix(
     body: wp.array[wp.int32],
     body_free: wp.array[wp.int32],
     body_sum: wp.array[wp.vec3],
-    body_den: wp.array[float],
+    body_den: wp.array[wp.mat33],
     coarse_skip: wp.array[wp.int32],
     body_contact: wp.array[wp.int32],
     slots: int,
@@ -931,7 +1180,9 @@ def momentum_fix(
         return
     # the new iterate and the one before it (Chebyshev extrapolates their difference, which stays unchanged)
     k = int(scal[SC_K])
-    dy = body_sum[b * slots] / wp.max(body_den[b * slots], 1.0e-30)
+    # the body's translational matrix sum_i (m_i / h^2 I + C_i) is SPD (C_i: contact_matrix, tilted normals
+    # couple the axes: a per-axis division drove a block on a 20 degree incline uphill at 24 m/s, measured)
+    dy = wp.inverse(body_den[b * slots]) * body_sum[b * slots]
     y_buf[(k + 1) % 3, i] = y_buf[(k + 1) % 3, i] - dy
     y_buf[k % 3, i] = y_buf[k % 3, i] - dy
 

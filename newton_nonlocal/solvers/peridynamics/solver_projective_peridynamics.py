@@ -64,6 +64,9 @@ class _Elasticity(Effect):
         self.G = wp.zeros(n, dtype=wp.mat33, device=dev)
         self.c_target = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.c_weight = wp.zeros(n, dtype=float, device=dev)
+        self.c_normal = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.c_tw = wp.zeros(n, dtype=float, device=dev)  # tangential (sticking) weight of the contact
+        self.c_force = wp.zeros(n, dtype=wp.vec3, device=dev)  # sliding friction force [N]
         self.y_buf = wp.zeros((3, n), dtype=wp.vec3, device=dev)
         self.scal = wp.zeros(4, dtype=float, device=dev)
         self.flag = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -92,11 +95,11 @@ class _Elasticity(Effect):
         s._body_sum.zero_()
         s._body_den.zero_()
         self.launch(kernels.momentum_error, dim=s._n,
-                    inputs=[self.y_buf, self.scal, s._y_star, self.c_target, self.c_weight,
+                    inputs=[self.y_buf, self.scal, s._y_star, self.c_target, self.c_weight, self.c_normal, self.c_tw, self.c_force,
                             s.model.particle_mass, s._active, s._body, s._body_free, s._timer, s._coarse_slots],
                     outputs=[s._body_sum, s._body_den], device=s.device)
         if s._coarse_slots > 1:
-            self.launch(kernels.momentum_reduce, dim=s._body_free.shape[0],
+            self.launch(kernels.momentum_reduce_mat, dim=s._body_free.shape[0],
                         inputs=[s._coarse_slots], outputs=[s._body_sum, s._body_den], device=s.device)
         self.launch(kernels.momentum_fix, dim=s._n,
                     inputs=[self.y_buf, self.scal, s._active, s._body, s._body_free, s._body_sum, s._body_den,
@@ -116,7 +119,7 @@ class _Elasticity(Effect):
     def _matvec(self, x, y, z, alpha, beta):
         s = self.solver
         self.launch(kernels.global_matvec, dim=s._n,
-                    inputs=[s._bond_start, s._bond_j, s._bond_xi, s._vol, s._coef, s._damp, self.c_weight,
+                    inputs=[s._bond_start, s._bond_j, s._bond_xi, s._vol, s._coef, s._damp, self.c_weight, self.c_normal, self.c_tw, self.c_force,
                             s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer, x, y, z,
                             float(alpha), float(beta)],
                     device=s.device)
@@ -128,8 +131,10 @@ class _Elasticity(Effect):
                             s._coef, s._active, s.config.inversion_floor, s._x_n, s.model.particle_mass,
                             s.model.particle_inv_mass, s._collide, s._radius, s._world, s._damp, s._shapes, s._eps,
                             s._timer, s.config.contact_weight, 1.0e-3 if s._coarse else 0.0, s._fp, s._plastic,
-                            s._couple, s.model.body_mass, s._body, s._coarse],
-                    outputs=[self.F, self.G, self.c_target, self.c_weight, s._coarse_skip, s._stats], device=s.device)
+                            s._couple, s.model.body_mass, s._body, s._coarse, s._fric, s._y_star, s._f_load,
+                            s._f_count, s._f_free, s._f_slots],
+                    outputs=[self.F, self.G, self.c_target, self.c_weight, self.c_normal, self.c_tw, self.c_force,
+                             s._coarse_skip, s._stats], device=s.device)
 
     def _iterate(self, ctx):
         s = self.solver
@@ -144,13 +149,13 @@ class _Elasticity(Effect):
             self.launch(kernels.jacobi_step, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._x_n, s._y_star, s._bond_start, s._bond_j, s._bond_xi,
                                 s._vol, s._coef, s._damp, self.F, self.G, self.c_target, self.c_weight,
-                                s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer, s._fp,
+                                self.c_normal, self.c_tw, self.c_force, s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer, s._fp,
                                 s._plastic, s._gamma, s._stats], device=dev)
         else:
             self.launch(kernels.global_rhs, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._x_n, s._y_star, s._bond_start, s._bond_j, s._bond_xi,
                                 s._vol, s._coef, s._damp, self.F, self.G, self.c_target, self.c_weight,
-                                s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer, s._fp,
+                                self.c_normal, self.c_tw, self.c_force, s.model.particle_mass, s.model.particle_inv_mass, s._active, s._timer, s._fp,
                                 s._plastic],
                         outputs=[self.b, self.xf, self.diag_inv], device=dev)
             self.cg.solve(self.b, self.xf)
@@ -238,9 +243,46 @@ class _Finalize(Effect):
         e = s.pipeline.get("elasticity")
         self.launch(kernels.finalize, dim=s._n,
                     inputs=[e.y_buf, e.scal, s._x_n, s._y_star, s._active, s._collide, s.model.particle_inv_mass,
-                            s._radius, s._fric, s._world, s._shapes, s._eps, s._timer, s.config.drag, s._body,
+                            s._radius, s._fric, e.c_tw, s._world, s._shapes, s._eps, s._timer, s.config.drag,
                             s._couple, s.model.particle_mass, s.model.body_mass],
                     outputs=[ctx.x, ctx.v, s._stats, s._impulse], device=s.device)
+
+
+class _FrictionLoad(Effect):
+    """The solve's part of each free body's contact load (:func:`kernels.friction_load_solve`), before
+    ``self_contact``; on with ``friction``."""
+
+    name = "friction_load"
+
+    def apply(self, ctx):
+        s = self.solver
+        e = s.pipeline.get("elasticity")
+        s._f_load.zero_()
+        s._f_count.zero_()
+        self.launch(kernels.friction_load_solve, dim=s._n,
+                    inputs=[e.y_buf, e.scal, s._y_star, s.model.particle_mass, s._active, s._body, s._f_free,
+                            s._timer, s._f_slots], outputs=[s._f_load], device=s.device)
+
+
+class _Friction(Effect):
+    """Coulomb friction against solids, inside the solve (:func:`kernels.contact_friction`): this effect measures
+    each free body's contact load for the next substep (:func:`kernels.friction_load_contacts`); on when some
+    material of the solver has friction > 0 and some shape collides with its particles (else the local steps get
+    zero friction coefficients and this launches nothing)."""
+
+    name = "friction"
+
+    def apply(self, ctx):
+        s = self.solver
+        e = s.pipeline.get("elasticity")
+        self.launch(kernels.friction_load_contacts, dim=s._n,
+                    inputs=[e.y_buf, e.scal, ctx.x, s._active, s._collide, s.model.particle_inv_mass, s._radius,
+                            s._world, s._shapes, s._eps, s.model.particle_mass, s._body, s._f_free, s._timer,
+                            s._f_slots],
+                    outputs=[s._f_load, s._f_count], device=s.device)
+        if s._f_slots > 1:
+            self.launch(kernels.momentum_reduce, dim=s._f_free.shape[0], inputs=[s._f_slots],
+                        outputs=[s._f_load, s._f_count], device=s.device)
 
 
 class _Plasticity(Effect):
@@ -691,7 +733,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self._coarse_slots = int(min(256, max(1, largest // 1024)))
         self._body_free = wp.array(free[:nb], dtype=wp.int32, device=dev)
         self._body_sum = wp.zeros(nb * self._coarse_slots, dtype=wp.vec3, device=dev)
-        self._body_den = wp.zeros(nb * self._coarse_slots, dtype=float, device=dev)
+        self._body_den = wp.zeros(nb * self._coarse_slots, dtype=wp.mat33, device=dev)
         self._coarse_skip = wp.zeros(nb, dtype=wp.int32, device=dev)
         self._body_contact = wp.zeros(nb, dtype=wp.int32, device=dev)
         if np.any(ns.attach_body.numpy()[pd] >= max(model.body_count, 0)):
@@ -777,6 +819,19 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self._corr = corr
         self._coef = wp.array(coef.astype(np.float32), dtype=wp.vec4, device=dev)
         self._shapes, self._shape_ids = build_shape_set(model, solver_name="SolverProjectivePeridynamics")
+        # Coulomb friction against solids: only if some material row has friction and some shape collides; the
+        # per-body contact load it needs is spread over slots like the coarse correction's sums
+        fr = self._fric.numpy()
+        self._friction_on = bool(np.any(fr > 0.0) and self._shapes.count > 0 and np.any(self._collide.numpy()[pd] != 0))
+        if self._friction_on:
+            nbf = len(kinds)
+            self._f_slots = int(min(256, max(1, int(np.max(np.bincount(body[pd]))) // 1024)))
+            self._f_free = wp.array(free.astype(np.int32), dtype=wp.int32, device=dev)
+        else:  # f_slots = 0 tells the local step that there is no friction against solids
+            nbf, self._f_slots = 1, 0
+            self._f_free = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._f_load = wp.zeros(nbf * max(self._f_slots, 1), dtype=wp.vec3, device=dev)
+        self._f_count = wp.zeros(nbf * max(self._f_slots, 1), dtype=wp.vec3, device=dev)
         couple = (cfg.body_coupling != "none" and self._shapes.count > 0
                   and touches_dynamic_body(model, self._shape_ids))
         self._couple = int(couple)
@@ -828,9 +883,13 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                     "(80 x 4; docs/peridynamics.md); use substeps >= 2 where collapse loads matter",
                     stacklevel=2)
         bodies_per_world = self._bodies_per_world(body, pd)
+        if self._friction_on:
+            self.pipeline.add(_FrictionLoad(self))
         if cfg.self_collision and bodies_per_world > 1:
             self.pipeline.add(_SelfContact(self))
         self.pipeline.add(_Finalize(self))
+        if self._friction_on:
+            self.pipeline.add(_Friction(self))
         if couple:
             self.pipeline.add(_BodyReaction(self))
         sc = np.where(pd, crit[np.where(pd, material, 0)], 0.0)
@@ -1151,7 +1210,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self._out.zero_()
         wp.launch(kernels.residual_and_energy, dim=self._n,
                   inputs=[e.y_buf, e.scal, self._x_n, self._y_star, self._bond_start, self._bond_j, self._bond_xi,
-                          self._vol, self._coef, self._damp, e.F, e.G, e.c_target, e.c_weight,
+                          self._vol, self._coef, self._damp, e.F, e.G, e.c_target, e.c_weight, e.c_normal, e.c_tw, e.c_force,
                           self.model.particle_mass, self.model.particle_inv_mass, self._active, self._timer,
                           self._fp, self._plastic],
                   outputs=[self._out], device=dev)
