@@ -250,8 +250,8 @@ def compose(log: list[str]) -> Path:
         lines += ["", "## SolverProjectivePeridynamics: Drucker-Prager column at 1.2 H_c (plasticity)", "",
                   "Error: |final height / H0 - reference| in % of H0 after 0.75 s, the reference being 160 iterations "
                   "x 4 substeps (`benchmarks/pd_plastic_cost.py`; CG 80 x 4 and Jacobi without the coarse correction "
-                  "end at the same height, docs/peridynamics.md); cost: wall time per simulated "
-                  "second. **P** marks the Pareto front.", "",
+                  "end within 0.01 H0 of it since friction moved into the solve, docs/peridynamics.md); cost: wall "
+                  "time per simulated second. **P** marks the Pareto front.", "",
                   "| setting | error | wall / sim s | Pareto |", "|---|---|---|---|"]
         lines += _pareto_lines(pts, lambda e, c: f"{e:.1f} % | {c:.2f} s")
     if (DATA / "surface_tension_cpu.csv").exists():
