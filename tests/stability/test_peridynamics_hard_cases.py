@@ -185,7 +185,7 @@ def test_cloth_drapes_over_a_sphere_without_tunnelling():
     assert x[:, 2].max() > 0.09 and x[:, 2].min() < 0.05  # draped: centre on top, edges hang down
 
 
-@pytest.mark.xfail(strict=True, reason="the draped cloth's largest nearest-neighbour stretch is 7.67 % after 1.5 s "
+@pytest.mark.xfail(strict=True, reason="the draped cloth's largest nearest-neighbour stretch is 6.95 % after 1.5 s "
                    "(its weight strains it by ~6e-3 at E = 0.1 MPa): the 20 Jacobi sweeps leave the hanging edges "
                    "stretched; measured 2026-12-24 with friction in the solve (the patch on the sphere sticks while "
                    "the edges pull), 5.12 % before it, since 2026-12-15 when the coarse translation correction let the "

@@ -407,11 +407,15 @@ def local_step(
                 hold = int(-1)
                 b = body[i]
                 k0 = b * f_slots
-                if f_free[b] != 0 and f_count[k0][0] > 0.0:
+                # the body's contact particles counted along this particle's normal (sum of their normals . n):
+                # on a floor between walls only the floor's particles share the floor's load (counting every
+                # particle in a band diluted it, and a cut against a back wall slid on its rough floor, measured)
+                na = wp.dot(f_count[k0], cn)
+                if f_free[b] != 0 and na >= 0.5:
                     # the body's contact load of the last substep, shared by its contact particles
                     fl = f_load[k0]
                     fn = wp.max(0.0, wp.dot(fl, cn))
-                    lam = fn / f_count[k0][0]
+                    lam = fn / na
                     # sticking particles keep sticking while the body's tangential load is inside the cone (and
                     # above HOLD_FRACTION of it): decided per particle from its penalty force, which a truncated
                     # iteration makes noise (~1e3 x the weight), a block on a 20 degree slope with mu = 0.6 crept
@@ -866,8 +870,8 @@ def friction_load_contacts(
     count: wp.array[wp.vec3],
 ):
     """Second half of a free body's contact load [N], after :func:`finalize`: what the shapes' projection added,
-    ``sum_i m_i (x_i - y_i) / h^2``, and the number of its particles within ``FRICTION_BAND`` radii of a shape
-    (in ``count[.][0]``). The next substep's local steps read ``load`` as the body's normal load."""
+    ``sum_i m_i (x_i - y_i) / h^2``, and the sum of the shape normals at its particles within ``FRICTION_BAND``
+    radii of a shape (``count``; its dot with a normal counts the particles that face that way). The next substep's local steps read ``load`` as the body's normal load."""
     i = wp.tid()
     if active[i] == 0:
         return
@@ -882,7 +886,7 @@ def friction_load_contacts(
         for k in range(shapes.count):
             hit, dist, n, vs = shape_query(shapes, k, y, world[i], radius[i] * FRICTION_BAND, eps)
             if hit != 0:
-                wp.atomic_add(count, slot, wp.vec3(1.0, 0.0, 0.0))
+                wp.atomic_add(count, slot, n)
                 break
 
 
