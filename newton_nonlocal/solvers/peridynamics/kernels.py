@@ -22,6 +22,8 @@ Notation, per particle ``i`` and bond ``b = (i -> j)`` of its horizon:
   with ``t_j(-xi, -Y) = -t_j(xi, Y)``.
 """
 
+from typing import Any
+
 import warp as wp
 
 from ...core.boundary import ShapeSet, shape_query, sweep_shape
@@ -1111,7 +1113,7 @@ def momentum_error(
     ``t_i``, ``n_i``: the contact weight, target and normal of the global step, 0 without contact). The bond terms cancel in pairs, so an exact solve has no such residual; a
     truncated Jacobi/Chebyshev iteration leaves almost all of it in the rigid translation, its slowest mode (a
     free-falling stiff block fell at 7 % of g with 20 sweeps before this correction, measured). Body ``b``'s sums
-    are spread over ``slots`` partial sums (``b * slots + i % slots``; :func:`momentum_reduce` adds them up), so
+    are spread over ``slots`` partial sums (``b * slots + i % slots``; :func:`slot_reduce` adds them up), so
     that a large body's particles do not all hit one address."""
     i = wp.tid()
     if active[i] == 0:
@@ -1131,29 +1133,21 @@ def momentum_error(
 
 
 @wp.kernel
-def momentum_reduce(slots: int, body_sum: wp.array[wp.vec3], body_den: wp.array[wp.vec3]):
-    """Add body ``b``'s ``slots`` partial sums of the friction load and particle count into its first slot."""
+def slot_reduce(slots: int, body_sum: wp.array[wp.vec3], body_den: wp.array[Any]):
+    """Add body ``b``'s ``slots`` partial sums into its first slot: those of :func:`momentum_error` (``body_den``
+    of 3x3 matrices) or the friction load and contact normals (vectors)."""
     b = wp.tid()
-    s = wp.vec3(0.0)
-    d = wp.vec3(0.0)
-    for k in range(slots):
+    s = body_sum[b * slots]
+    d = body_den[b * slots]
+    for k in range(1, slots):
         s += body_sum[b * slots + k]
         d += body_den[b * slots + k]
     body_sum[b * slots] = s
     body_den[b * slots] = d
 
 
-@wp.kernel
-def momentum_reduce_mat(slots: int, body_sum: wp.array[wp.vec3], body_den: wp.array[wp.mat33]):
-    """Add body ``b``'s ``slots`` partial sums of :func:`momentum_error` into its first slot."""
-    b = wp.tid()
-    s = wp.vec3(0.0)
-    d = wp.mat33(0.0)
-    for k in range(slots):
-        s += body_sum[b * slots + k]
-        d += body_den[b * slots + k]
-    body_sum[b * slots] = s
-    body_den[b * slots] = d
+wp.overload(slot_reduce, {"body_den": wp.array[wp.vec3]})
+wp.overload(slot_reduce, {"body_den": wp.array[wp.mat33]})
 
 
 @wp.kernel

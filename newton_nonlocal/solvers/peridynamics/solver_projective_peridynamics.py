@@ -99,7 +99,7 @@ class _Elasticity(Effect):
                             s.model.particle_mass, s._active, s._body, s._body_free, s._timer, s._coarse_slots],
                     outputs=[s._body_sum, s._body_den], device=s.device)
         if s._coarse_slots > 1:
-            self.launch(kernels.momentum_reduce_mat, dim=s._body_free.shape[0],
+            self.launch(kernels.slot_reduce, dim=s._body_free.shape[0],
                         inputs=[s._coarse_slots], outputs=[s._body_sum, s._body_den], device=s.device)
         self.launch(kernels.momentum_fix, dim=s._n,
                     inputs=[self.y_buf, self.scal, s._active, s._body, s._body_free, s._body_sum, s._body_den,
@@ -281,7 +281,7 @@ class _Friction(Effect):
                             s._f_slots],
                     outputs=[s._f_load, s._f_count], device=s.device)
         if s._f_slots > 1:
-            self.launch(kernels.momentum_reduce, dim=s._f_free.shape[0], inputs=[s._f_slots],
+            self.launch(kernels.slot_reduce, dim=s._f_free.shape[0], inputs=[s._f_slots],
                         outputs=[s._f_load, s._f_count], device=s.device)
 
 
