@@ -247,6 +247,40 @@ def test_memory_per_particle_is_within_budget():
     assert mem["per_particle"] < 2048, mem
 
 
+def test_friction_runs_and_allocates_only_when_asked():
+    """Promise 3: Coulomb friction against solids runs only if some material has friction > 0 and some shape
+    collides with its particles; without it the contact's tangential weight and sliding force (16 B per particle)
+    are one entry long and the friction effects are absent. The same block at rest on the ground settles alike."""
+    def run(mu):
+        mat = nn.ElasticMaterial(youngs_modulus=1.0e5, poisson_ratio=0.3, density=1000.0, friction=mu)
+        b = _box(material=mat, n=4, gravity=(0.0, 0.0, -9.81), lower=(0.0, 0.0, 0.0))
+        b.add_ground_plane()
+        m = b.finalize("cpu")
+        s = nn.SolverProjectivePeridynamics(m)
+        s0, s1 = m.state(), m.state()
+        for _ in range(10):
+            s.step(s0, s1, None, None, 1 / 60)
+            s0, s1 = s1, s0
+        assert s.stats()["nan"] == 0
+        return s, s0.particle_q.numpy()
+
+    s_off, x_off = run(0.0)
+    s_on, x_on = run(0.6)
+    e_off, e_on = s_off.pipeline.get("elasticity"), s_on.pipeline.get("elasticity")
+    assert "friction" not in s_off.active_effects and "friction_load" not in s_off.active_effects
+    assert "friction" in s_on.active_effects
+    assert e_off.c_tw.shape[0] == 1 and e_off.c_force.shape[0] == 1
+    assert e_on.c_tw.shape[0] == _n_particles(s_on) and e_on.c_force.shape[0] == _n_particles(s_on)
+    saved = s_on.memory_bytes()["effects"]["elasticity"] - s_off.memory_bytes()["effects"]["elasticity"]
+    assert saved == 16 * (_n_particles(s_on) - 1), saved
+    # a block resting on flat ground: friction has nothing to hold, both settle to the same heights
+    np.testing.assert_allclose(x_on[:, 2], x_off[:, 2], atol=2e-4)
+
+
+def _n_particles(s):
+    return s.model.particle_count
+
+
 # ------------------------------------------------------------------------------------------- embedded mesh
 def test_embedded_mesh_follows_rigid_motion_and_homogeneous_strain():
     """Vertices of an embedded mesh (the box's corners and face centres, inside and just outside the particles)

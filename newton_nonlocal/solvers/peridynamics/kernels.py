@@ -436,8 +436,9 @@ def local_step(
     c_target[i] = ct
     c_weight[i] = cw
     c_normal[i] = cn
-    c_tw[i] = ctw
-    c_force[i] = cfo
+    if f_slots > 0:  # friction arrays are one entry long without friction (nothing written, reads give 0)
+        c_tw[i] = ctw
+        c_force[i] = cfo
 
 
 @wp.func
@@ -515,6 +516,14 @@ def contact_solve(diag: float, cw: float, ctw: float, n: wp.vec3, f: wp.vec3, rh
     b = rhs + contact_force(cw, ctw, n, f, p)
     a = diag + ctw
     return (b - ((cw - ctw) / (diag + cw) * wp.dot(n, b)) * n) / a
+
+
+@wp.func
+def friction_entry(a: wp.array[Any], i: int):
+    """``a[i]`` of a per-particle friction array (contact tangential weight, sliding force), or ``a[0]`` (zero)
+    where the solver runs without friction and keeps the array one entry long (promise: absent effects allocate
+    nothing)."""
+    return a[wp.min(i, a.shape[0] - 1)]
 
 
 @wp.func
@@ -602,7 +611,8 @@ def jacobi_step(
         Kij, t = bond_rhs(i, j, bond_xi[b], yj - yi, x_n[j] - xni, vol, coef, damp, F, G, inv_h, fp, plastic)
         diag += Kij
         rhs += Kij * yj - t
-    y_hat = contact_solve(diag, c_weight[i], c_tw[i], c_normal[i], c_force[i], rhs, c_target[i])
+    y_hat = contact_solve(diag, c_weight[i], friction_entry(c_tw, i), c_normal[i], friction_entry(c_force, i), rhs,
+                          c_target[i])
     omega = scal[SC_OMEGA]
     y_new = omega * (gamma * (y_hat - yi) + yi - y_buf[p, i]) + y_buf[p, i]
     if not (wp.isfinite(y_new[0]) and wp.isfinite(y_new[1]) and wp.isfinite(y_new[2])):
@@ -815,7 +825,7 @@ def finalize(
                 blocked = wp.max(0.0, -wp.dot(free, n)) - wp.max(0.0, -wp.dot(rel, n))
                 if lt > 1.0e-12 and blocked > 0.0:
                     y = y - wp.min(1.0, fric[i] * blocked / lt) * rt
-            elif c_tw[i] > 0.0:
+            elif friction_entry(c_tw, i) > 0.0:
                 y = y - rt  # static friction held in the solve: no creep
             push_body(shapes, body_mass, k, couple, mass[i], y - y_before, h, y, impulse)
     x_out[i] = y
@@ -951,8 +961,9 @@ def global_rhs(
             diag += Kij
             rhs += Kij * (yj - yi) - t
         n = c_normal[i]
-        rhs += contact_force(c_weight[i], c_tw[i], n, c_force[i], c_target[i] - yi)
-        dc = contact_diag(c_weight[i], c_tw[i], n)
+        ctw = friction_entry(c_tw, i)
+        rhs += contact_force(c_weight[i], ctw, n, friction_entry(c_force, i), c_target[i] - yi)
+        dc = contact_diag(c_weight[i], ctw, n)
     for d in range(3):
         b_out[3 * i + d] = rhs[d]
         x_out[3 * i + d] = 0.0
@@ -991,7 +1002,7 @@ def global_matvec(
     else:
         inv_h = 1.0 / h
         diag = mass[i] * inv_h * inv_h
-        off = -contact_force(c_weight[i], c_tw[i], c_normal[i], wp.vec3(0.0), xi3)
+        off = -contact_force(c_weight[i], friction_entry(c_tw, i), c_normal[i], wp.vec3(0.0), xi3)
         for b in range(bond_start[i], bond_start[i + 1]):
             j = bond_j[b]
             if j == i:  # broken bond
@@ -1059,7 +1070,8 @@ def residual_and_energy(
     yi = y_buf[c, i]
     inv_h = 1.0 / h
     m_h2 = mass[i] * inv_h * inv_h
-    res = m_h2 * (yi - y_star[i]) - contact_force(c_weight[i], c_tw[i], c_normal[i], c_force[i], c_target[i] - yi)
+    res = m_h2 * (yi - y_star[i]) - contact_force(c_weight[i], friction_entry(c_tw, i), c_normal[i],
+                                                  friction_entry(c_force, i), c_target[i] - yi)
     e = float(0.0)
     ci = coef[i]
     Fi = F[i]
@@ -1127,8 +1139,9 @@ def momentum_error(
     cw = c_weight[i]
     k = b * slots + i % slots
     n = c_normal[i]
-    ctw = c_tw[i]
-    wp.atomic_add(body_sum, k, m_h2 * (y - y_star[i]) - contact_force(cw, ctw, n, c_force[i], c_target[i] - y))
+    ctw = friction_entry(c_tw, i)
+    wp.atomic_add(body_sum, k,
+                  m_h2 * (y - y_star[i]) - contact_force(cw, ctw, n, friction_entry(c_force, i), c_target[i] - y))
     wp.atomic_add(body_den, k, m_h2 * wp.identity(n=3, dtype=float) + contact_matrix(cw, ctw, n))
 
 

@@ -65,8 +65,11 @@ class _Elasticity(Effect):
         self.c_target = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.c_weight = wp.zeros(n, dtype=float, device=dev)
         self.c_normal = wp.zeros(n, dtype=wp.vec3, device=dev)
-        self.c_tw = wp.zeros(n, dtype=float, device=dev)  # tangential (sticking) weight of the contact
-        self.c_force = wp.zeros(n, dtype=wp.vec3, device=dev)  # sliding friction force [N]
+        # friction against solids: tangential (sticking) weight of the contact and sliding force [N]; one zero
+        # entry each without friction (kernels.friction_entry reads entry 0 then, nothing writes it)
+        nf = n if solver._friction_on else 1
+        self.c_tw = wp.zeros(nf, dtype=float, device=dev)
+        self.c_force = wp.zeros(nf, dtype=wp.vec3, device=dev)
         self.y_buf = wp.zeros((3, n), dtype=wp.vec3, device=dev)
         self.scal = wp.zeros(4, dtype=float, device=dev)
         self.flag = wp.zeros(1, dtype=wp.int32, device=dev)
