@@ -220,17 +220,26 @@ def shape_query(shapes: ShapeSet, k: int, x: wp.vec3, world: int, max_dist: floa
     elif t == GeoType.PLANE and (sc[0] <= 0.0 or sc[1] <= 0.0):
         d = xl[2]
     else:
-        d = _sdf_analytic(t, sc, xl)
-        if d > max_dist:
-            return 0, d, n, v
-        ex = wp.vec3(eps, 0.0, 0.0)
-        ey = wp.vec3(0.0, eps, 0.0)
-        ez = wp.vec3(0.0, 0.0, eps)
-        g = wp.vec3(
-            _sdf_analytic(t, sc, xl + ex) - _sdf_analytic(t, sc, xl - ex),
-            _sdf_analytic(t, sc, xl + ey) - _sdf_analytic(t, sc, xl - ey),
-            _sdf_analytic(t, sc, xl + ez) - _sdf_analytic(t, sc, xl - ez),
-        )
+        # the distance and its central-difference gradient from ONE inlined copy of the analytic SDFs: a while
+        # loop is not unrolled (six separate calls made every shape query seven copies of all SDFs; with the
+        # sweep's unrolled loop the SPH kernels took > 10 min to compile for CUDA, measured 2026-12-24)
+        g = wp.vec3(0.0)
+        m = int(0)
+        while m < 7:
+            e = wp.vec3(0.0)
+            sgn = float(0.0)
+            if m > 0:
+                a = (m - 1) // 2
+                sgn = 1.0 - 2.0 * float((m - 1) % 2)
+                e = wp.vec3(float(a == 0), float(a == 1), float(a == 2))
+            val = _sdf_analytic(t, sc, xl + (sgn * eps) * e)
+            if m == 0:
+                d = val
+                if d > max_dist:
+                    return 0, d, n, v
+            else:
+                g += e * (sgn * val)
+            m += 1
         gl = wp.length(g)
         if gl > 1.0e-20:
             nl = g / gl
@@ -259,7 +268,8 @@ def sweep_shape(shapes: ShapeSet, k: int, x0: wp.vec3, x1: wp.vec3, world: int, 
         return x1
     dirn = seg / L
     t = float(0.0)
-    for it in range(16):
+    it = int(0)
+    while it < 16:  # a while loop: not unrolled into 16 inlined shape queries
         hh, dd, nn, vv = shape_query(shapes, k, x0 + t * dirn, world, reach, eps)
         if hh == 0:
             t = L
@@ -270,6 +280,7 @@ def sweep_shape(shapes: ShapeSet, k: int, x0: wp.vec3, x1: wp.vec3, world: int, 
         t = t + step
         if t >= L:
             break
+        it += 1
     if t < L:
         return x0 + t * dirn
     return x1

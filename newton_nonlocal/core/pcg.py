@@ -2,9 +2,13 @@
 """Jacobi-preconditioned conjugate gradient with device-side convergence (graph-capturable).
 
 The loop runs under :func:`warp.capture_while`: on CUDA it becomes a conditional graph node when the caller
-captures, and the iteration count never goes through the host. Dot products are plain atomic reductions
-(the tiled reductions of :mod:`warp.optim.linear` cost ~0.5 ms per call on the CPU backend, three quarters
-of a substep there). Used by every solver of the package (one place for the linear solver).
+captures, and the iteration count never goes through the host. Dot products are atomic reductions into
+``slots`` partial sums (element ``i`` adds into slot ``i mod slots``), folded into the scalar by a small kernel:
+a single address for all elements serialised a million atomics per dot product on the GPU (measured on an
+H200, 2026-12-24, 986 k unknowns: the update kernel with its two dot products took 3.5 ms, the vector update
+alone is ~0.02 ms; 78 % of an SPH substep was these reductions, ``benchmarks/sph_profile.py``). The tiled
+reductions of :mod:`warp.optim.linear` cost ~0.5 ms per call on the CPU backend, three quarters of a substep
+there. Used by every solver of the package (one place for the linear solver).
 """
 
 from __future__ import annotations
@@ -15,23 +19,52 @@ __all__ = ["PCG"]
 
 # scalars: 0 rz, 1 pAp, 2 rr (new), 3 rz (new), 4 beta, 5 iterations, 6 atol^2, 7 b.b
 _RZ, _PAP, _RR, _RZN, _BETA, _IT, _ATOL2, _BB = 0, 1, 2, 3, 4, 5, 6, 7
+_FOLD_THREADS = wp.constant(64)
+
+
+# partial sums: parts[q * slots + (i & (slots - 1))] for the scalars q = _RZ, _PAP, _RR, _RZN, _BB
+
+
+@wp.func
+def _slot(q: int, i: int, slots: int) -> int:
+    return q * slots + (i & (slots - 1))
 
 
 @wp.kernel
-def _pcg_bnorm(b: wp.array[float], scal: wp.array[float]):
+def _pcg_fold(parts: wp.array[float], slots: int, q0: int, q1: int, scal: wp.array[float]):
+    """Add the partial sums of scalars ``q0`` and ``q1`` (``q1 < 0``: only ``q0``) into ``scal`` and clear them;
+    thread ``t`` folds slots ``t, t + dim, ...``."""
+    t = wp.tid()
+    stride = slots // _FOLD_THREADS
+    a = float(0.0)
+    b = float(0.0)
+    for k in range(stride):
+        j = t + k * _FOLD_THREADS
+        a += parts[q0 * slots + j]
+        parts[q0 * slots + j] = 0.0
+        if q1 >= 0:
+            b += parts[q1 * slots + j]
+            parts[q1 * slots + j] = 0.0
+    wp.atomic_add(scal, q0, a)
+    if q1 >= 0:
+        wp.atomic_add(scal, q1, b)
+
+
+@wp.kernel
+def _pcg_bnorm(b: wp.array[float], slots: int, parts: wp.array[float]):
     i = wp.tid()
-    wp.atomic_add(scal, _BB, b[i] * b[i])
+    wp.atomic_add(parts, _slot(_BB, i, slots), b[i] * b[i])
 
 
 @wp.kernel
-def _pcg_init(r: wp.array[float], dinv: wp.array[float], z: wp.array[float], p: wp.array[float],
-              scal: wp.array[float]):
+def _pcg_init(r: wp.array[float], dinv: wp.array[float], slots: int, z: wp.array[float], p: wp.array[float],
+              parts: wp.array[float]):
     i = wp.tid()
     zi = dinv[i] * r[i]
     z[i] = zi
     p[i] = zi
-    wp.atomic_add(scal, _RZ, r[i] * zi)
-    wp.atomic_add(scal, _RR, r[i] * r[i])
+    wp.atomic_add(parts, _slot(_RZ, i, slots), r[i] * zi)
+    wp.atomic_add(parts, _slot(_RR, i, slots), r[i] * r[i])
 
 
 @wp.kernel
@@ -48,14 +81,14 @@ def _pcg_start(scal: wp.array[float], maxiter: int, rtol2: float, floor2: float,
 
 
 @wp.kernel
-def _pcg_pap(p: wp.array[float], ap: wp.array[float], scal: wp.array[float]):
+def _pcg_pap(p: wp.array[float], ap: wp.array[float], slots: int, parts: wp.array[float]):
     i = wp.tid()
-    wp.atomic_add(scal, _PAP, p[i] * ap[i])
+    wp.atomic_add(parts, _slot(_PAP, i, slots), p[i] * ap[i])
 
 
 @wp.kernel
-def _pcg_update(p: wp.array[float], ap: wp.array[float], dinv: wp.array[float], x: wp.array[float],
-                r: wp.array[float], z: wp.array[float], scal: wp.array[float]):
+def _pcg_update(p: wp.array[float], ap: wp.array[float], dinv: wp.array[float], scal: wp.array[float], slots: int,
+                x: wp.array[float], r: wp.array[float], z: wp.array[float], parts: wp.array[float]):
     i = wp.tid()
     alpha = float(0.0)
     if scal[_PAP] > 0.0:
@@ -65,8 +98,8 @@ def _pcg_update(p: wp.array[float], ap: wp.array[float], dinv: wp.array[float], 
     r[i] = ri
     zi = dinv[i] * ri
     z[i] = zi
-    wp.atomic_add(scal, _RR, ri * ri)
-    wp.atomic_add(scal, _RZN, ri * zi)
+    wp.atomic_add(parts, _slot(_RR, i, slots), ri * ri)
+    wp.atomic_add(parts, _slot(_RZN, i, slots), ri * zi)
 
 
 @wp.kernel
@@ -91,6 +124,15 @@ def _pcg_scalars(scal: wp.array[float], maxiter: int, flag: wp.array[wp.int32]):
 def _pcg_direction(z: wp.array[float], scal: wp.array[float], p: wp.array[float]):
     i = wp.tid()
     p[i] = z[i] + scal[_BETA] * p[i]
+
+
+def reduction_slots(n: int, cap: int = 2048) -> int:
+    """Partial sums per dot product for ``n`` elements: the largest power of two <= min(n, cap), at least
+    ``_FOLD_THREADS`` (a multiple of the fold's thread count)."""
+    s = _FOLD_THREADS
+    while s * 2 <= min(n, cap):
+        s *= 2
+    return s
 
 
 class PCG:
@@ -123,6 +165,7 @@ class PCG:
                 raise ValueError(f"PCG: cannot share the work arrays of a solver of size {share.n} (this one: {n})")
             self.r, self.z, self.p, self.ap = share.r, share.z, share.p, share.ap
             self.scalars, self.flag = share.scalars, share.flag
+            self.slots, self.parts = share.slots, share.parts
         else:
             self.r = wp.zeros(n, dtype=float, device=device)
             self.z = wp.zeros(n, dtype=float, device=device)
@@ -130,6 +173,8 @@ class PCG:
             self.ap = wp.zeros(n, dtype=float, device=device)
             self.scalars = wp.zeros(8, dtype=float, device=device)
             self.flag = wp.zeros(1, dtype=wp.int32, device=device)
+            self.slots = reduction_slots(n)
+            self.parts = wp.zeros(8 * self.slots, dtype=float, device=device)  # partial sums (kept zero between uses)
         self._atol2 = float(atol) ** 2
         self._rtol2 = float(rtol) ** 2 if rtol > 0.0 else 1.0e30
         self._floor2 = float(floor) ** 2
@@ -137,22 +182,31 @@ class PCG:
 
     def solve(self, b: wp.array, x: wp.array):
         """Iterate from the initial guess ``x`` (updated in place). No host round trip."""
-        dev, n = self.device, self.n
+        dev, n, S = self.device, self.n, self.slots
         self.scalars.zero_()
         self.scalars[_ATOL2 : _ATOL2 + 1].fill_(self._atol2)
         if self._btol2 > 0.0:
-            self.launch(_pcg_bnorm, dim=n, inputs=[b, self.scalars], device=dev)
+            self.launch(_pcg_bnorm, dim=n, inputs=[b, S, self.parts], device=dev)
+            self._fold(_BB, -1)
         self.matvec(x, b, self.r, -1.0, 1.0)  # r = b - A x
-        self.launch(_pcg_init, dim=n, inputs=[self.r, self.diag_inv, self.z, self.p, self.scalars], device=dev)
+        self.launch(_pcg_init, dim=n, inputs=[self.r, self.diag_inv, S], outputs=[self.z, self.p, self.parts],
+                    device=dev)
+        self._fold(_RZ, _RR)
         self.launch(_pcg_start, dim=1, inputs=[self.scalars, self.maxiter, self._rtol2, self._floor2, self._btol2, self.flag],
                     device=dev)
         wp.capture_while(self.flag, self._iterate, x=x)
 
+    def _fold(self, q0: int, q1: int):
+        self.launch(_pcg_fold, dim=_FOLD_THREADS, inputs=[self.parts, self.slots, q0, q1], outputs=[self.scalars],
+                    device=self.device)
+
     def _iterate(self, x):
-        dev, n = self.device, self.n
+        dev, n, S = self.device, self.n, self.slots
         self.matvec(self.p, self.ap, self.ap, 1.0, 0.0)
-        self.launch(_pcg_pap, dim=n, inputs=[self.p, self.ap, self.scalars], device=dev)
-        self.launch(_pcg_update, dim=n, inputs=[self.p, self.ap, self.diag_inv, x, self.r, self.z, self.scalars],
-                    device=dev)
+        self.launch(_pcg_pap, dim=n, inputs=[self.p, self.ap, S], outputs=[self.parts], device=dev)
+        self._fold(_PAP, -1)
+        self.launch(_pcg_update, dim=n, inputs=[self.p, self.ap, self.diag_inv, self.scalars, S],
+                    outputs=[x, self.r, self.z, self.parts], device=dev)
+        self._fold(_RR, _RZN)
         self.launch(_pcg_scalars, dim=1, inputs=[self.scalars, self.maxiter, self.flag], device=dev)
         self.launch(_pcg_direction, dim=n, inputs=[self.z, self.scalars, self.p], device=dev)
