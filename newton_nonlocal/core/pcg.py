@@ -3,7 +3,8 @@
 
 The loop runs under :func:`warp.capture_while`: on CUDA it becomes a conditional graph node when the caller
 captures, and the iteration count never goes through the host. Dot products are atomic reductions into
-``slots`` partial sums (element ``i`` adds into slot ``i mod slots``), folded into the scalar by a small kernel:
+``slots`` partial sums (element ``i`` adds into slot ``i mod slots``; 2,048 on CUDA, one on the CPU), folded into
+the scalar by a small kernel:
 a single address for all elements serialised a million atomics per dot product on the GPU (measured on an
 H200, 2026-12-24, 986 k unknowns: the update kernel with its two dot products took 3.5 ms, the vector update
 alone is ~0.02 ms; 78 % of an SPH substep was these reductions, ``benchmarks/sph_profile.py``). The tiled
@@ -31,15 +32,15 @@ def _slot(q: int, i: int, slots: int) -> int:
 
 
 @wp.kernel
-def _pcg_fold(parts: wp.array[float], slots: int, q0: int, q1: int, scal: wp.array[float]):
+def _pcg_fold(parts: wp.array[float], slots: int, threads: int, q0: int, q1: int, scal: wp.array[float]):
     """Add the partial sums of scalars ``q0`` and ``q1`` (``q1 < 0``: only ``q0``) into ``scal`` and clear them;
-    thread ``t`` folds slots ``t, t + dim, ...``."""
+    thread ``t`` of ``threads`` folds slots ``t, t + threads, ...``."""
     t = wp.tid()
-    stride = slots // _FOLD_THREADS
+    stride = slots // threads
     a = float(0.0)
     b = float(0.0)
     for k in range(stride):
-        j = t + k * _FOLD_THREADS
+        j = t + k * threads
         a += parts[q0 * slots + j]
         parts[q0 * slots + j] = 0.0
         if q1 >= 0:
@@ -126,9 +127,12 @@ def _pcg_direction(z: wp.array[float], scal: wp.array[float], p: wp.array[float]
     p[i] = z[i] + scal[_BETA] * p[i]
 
 
-def reduction_slots(n: int, cap: int = 2048) -> int:
-    """Partial sums per dot product for ``n`` elements: the largest power of two <= min(n, cap), at least
-    ``_FOLD_THREADS`` (a multiple of the fold's thread count)."""
+def reduction_slots(n: int, device=None, cap: int = 2048) -> int:
+    """Partial sums per dot product for ``n`` elements: on CUDA the largest power of two <= min(n, cap), at least
+    ``_FOLD_THREADS``; on the CPU one (its threads run one after another, so one address costs nothing and the
+    sums keep the order, and the round-off, of a plain sequential sum)."""
+    if device is not None and not wp.get_device(device).is_cuda:
+        return 1
     s = _FOLD_THREADS
     while s * 2 <= min(n, cap):
         s *= 2
@@ -150,13 +154,16 @@ class PCG:
         launch: launcher used for every kernel (the effects pipeline counts launches through it).
         share: another solver whose work arrays (``r``, ``z``, ``p``, ``ap``, ``scalars``, ``flag``) this one
             borrows, for a solve that runs when the other's results are no longer needed (no extra memory).
+        slots: partial sums per dot product (a power of two; default :func:`reduction_slots`: 2,048 on CUDA, 1 on
+            the CPU, where 1 adds straight into the scalars as a plain sequential sum).
 
     Attributes:
         iterations: ``(1,)``-slot of ``scalars`` holding the iteration count of the last solve (device).
     """
 
     def __init__(self, n: int, device, matvec, diag_inv: wp.array, atol: float, maxiter: int, launch=wp.launch,
-                 rtol: float = 0.0, floor: float = 0.0, btol: float = 0.0, share: PCG | None = None):
+                 rtol: float = 0.0, floor: float = 0.0, btol: float = 0.0, share: PCG | None = None,
+                 slots: int | None = None):
         self.n, self.device, self.matvec, self.diag_inv = n, device, matvec, diag_inv
         self.maxiter = int(maxiter)
         self.launch = launch
@@ -173,8 +180,13 @@ class PCG:
             self.ap = wp.zeros(n, dtype=float, device=device)
             self.scalars = wp.zeros(8, dtype=float, device=device)
             self.flag = wp.zeros(1, dtype=wp.int32, device=device)
-            self.slots = reduction_slots(n)
-            self.parts = wp.zeros(8 * self.slots, dtype=float, device=device)  # partial sums (kept zero between uses)
+            self.slots = int(slots) if slots else reduction_slots(n, device)
+            if self.slots & (self.slots - 1):
+                raise ValueError(f"PCG: slots must be a power of two, got {self.slots}")
+            if self.slots == 1:  # the dot products add straight into the scalars: no fold (the old sequential sums)
+                self.parts = self.scalars
+            else:  # partial sums, kept zero between uses
+                self.parts = wp.zeros(8 * self.slots, dtype=float, device=device)
         self._atol2 = float(atol) ** 2
         self._rtol2 = float(rtol) ** 2 if rtol > 0.0 else 1.0e30
         self._floor2 = float(floor) ** 2
@@ -197,7 +209,10 @@ class PCG:
         wp.capture_while(self.flag, self._iterate, x=x)
 
     def _fold(self, q0: int, q1: int):
-        self.launch(_pcg_fold, dim=_FOLD_THREADS, inputs=[self.parts, self.slots, q0, q1], outputs=[self.scalars],
+        if self.slots == 1:
+            return
+        threads = min(self.slots, _FOLD_THREADS)
+        self.launch(_pcg_fold, dim=threads, inputs=[self.parts, self.slots, threads, q0, q1], outputs=[self.scalars],
                     device=self.device)
 
     def _iterate(self, x):

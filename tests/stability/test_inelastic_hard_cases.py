@@ -129,18 +129,21 @@ def _sand_impact(**cfg):
 
 
 @pytest.mark.xfail(strict=True, reason="measured 2026-12-24, since friction against solids is part of the solve: the "
-                   "sand bed slips on the floor under the impact (its particles share the bed's mean normal load, "
-                   "so those under the cube get far too little friction), the cube is thrown sideways at 2 m/s and "
-                   "slides 0.47 m (41 spacings; KE after 1 s 9.4e-4 J, bounded). With the whole patch held while the "
-                   "load is in the cone: 7.0 spacings, but no partial slip (collapse tests fail); per-contact normal "
-                   "forces are the fix (not built)")
+                   "sand bed may slip on the floor under the impact (its particles share the bed's mean normal load, "
+                   "so those under the cube get far too little friction) and throw the cube sideways: the cube slides "
+                   "41.2 spacings with cg x 10 and 48.2 with cg x 12 (KE after 1 s 9.4e-4 / 9.7e-4 J, bounded). "
+                   "Round-off decides it: with the CG's dot products summed in 2,048 partial sums (the CUDA "
+                   "default) on the CPU, x 10 stayed (9.9 spacings, 6.0e-6 J) and x 12 slid (40.5). Per-contact "
+                   "normal forces are the fix (not built)")
 def test_fast_impact_on_sand_stays_bounded_with_cg():
-    """Fast impact on (experimental) sand at dt = 1/30 s with ``cg`` x 10. Measured with the earlier friction (each
-    contact particle bounded by its own blocked motion, 2026-12-15): KE after 1 s 5.2e-6 J of the 0.88 J released,
-    largest displacement 6.0 spacings (the cube sinks in); 5.5e-5 J and 7.7 spacings before 2026-12-15, when
-    granular particles had their own return mapping."""
-    e0, e1, disp, finite = _sand_impact(solver="cg", iterations=10)
-    assert finite and e1 < 0.01 * e0 and disp < 20.0, (e0, e1, disp)
+    """Fast impact on (experimental) sand at dt = 1/30 s with ``cg`` x 10 and x 12 (two iteration counts, so that
+    the outcome does not hang on round-off). Measured with the earlier friction (each contact particle bounded by
+    its own blocked motion, 2026-12-15): KE after 1 s 5.2e-6 J of the 0.88 J released, largest displacement 6.0
+    spacings (the cube sinks in); 5.5e-5 J and 7.7 spacings before 2026-12-15, when granular particles had their
+    own return mapping."""
+    for it in (10, 12):
+        e0, e1, disp, finite = _sand_impact(solver="cg", iterations=it)
+        assert finite and e1 < 0.01 * e0 and disp < 20.0, (it, e0, e1, disp)
 
 
 def test_fast_impact_on_sand_stays_bounded_with_the_default_solver():

@@ -26,11 +26,13 @@ def _tridiag_matvec(x: wp.array[float], y: wp.array[float], d: wp.array[float], 
 
 def test_reduction_slots_are_powers_of_two_and_capped():
     for n, s in [(1, 64), (100, 64), (128, 128), (5000, 2048), (10**6, 2048)]:
-        assert reduction_slots(n) == s, (n, reduction_slots(n))
+        assert reduction_slots(n) == s, (n, reduction_slots(n))  # device None: the CUDA rule
+    assert reduction_slots(10**6, "cpu") == 1
 
 
+@pytest.mark.parametrize("slots", [None, 256])  # the device's default, and partial sums folded (also on the CPU)
 @pytest.mark.parametrize("n", [37, 5003])
-def test_pcg_matches_a_direct_solve(device, n):
+def test_pcg_matches_a_direct_solve(device, n, slots):
     rng = np.random.default_rng(7)
     d_np = 2.5 + rng.random(n)  # diagonally dominant, varying diagonal: Jacobi matters
     b_np = rng.standard_normal(n)
@@ -46,7 +48,7 @@ def test_pcg_matches_a_direct_solve(device, n):
     b = wp.array(b_np.astype(np.float32), dtype=float, device=device)
     x = wp.zeros(n, dtype=float, device=device)
     atol = 1.0e-5 * float(np.linalg.norm(b_np))
-    cg = PCG(n, device, matvec, dinv, atol, maxiter=200)
+    cg = PCG(n, device, matvec, dinv, atol, maxiter=200, slots=slots)
     cg.solve(b, x)
     it = int(cg.scalars.numpy()[5])
     res = np.linalg.norm(b_np - A @ x.numpy())
@@ -54,6 +56,7 @@ def test_pcg_matches_a_direct_solve(device, n):
     np.testing.assert_allclose(x.numpy(), x_ref, atol=1e-4 * np.abs(x_ref).max())
     assert 0 < it < 60, it  # a well-conditioned system: tens of iterations, not the cap
     # the partial sums are left zero for the next solve, which then starts converged (x already the solution)
-    assert not np.any(cg.parts.numpy())
+    if cg.slots > 1:
+        assert not np.any(cg.parts.numpy())
     cg.solve(b, x)
     assert int(cg.scalars.numpy()[5]) <= 1
