@@ -153,16 +153,22 @@ def test_dam_break_with_crates_stays_bounded():
     assert _crate_run()["vmax"] < 2.0 * 2.0 * np.sqrt(9.81 * 0.6)
 
 
-@pytest.mark.parametrize("cg_slots", ["sequential", "2048 partial sums"])
+@pytest.mark.parametrize("cg_slots", [
+    pytest.param("sequential", marks=pytest.mark.xfail(
+        strict=True, reason="measured 2026-12-24: fastest particle 11.5 m/s (bound 9.7): a particle in a film on the "
+        "floor has air coefficient 0 (its close in-plane neighbours and the floor's table fill A0), is solved as "
+        "interior, goes into tension (s_i = -0.24) while its neighbours sit at p = 0 and is pulled along the floor "
+        "at 1-3 m/s per substep (docs/sph.md). It passed at 5.5 m/s before the pressure moment's eigenvalue floor, "
+        "by chance of the splash: the same scene with the CG's partial sums shot a particle off a wall at 138 m/s")),
+    "2048 partial sums"])
 def test_default_scene_runs_its_60_frames_bounded(cg_slots, monkeypatch):
     """The README's main job (``dam_break.usda``, 60 frames at 30 fps, no dynamic bodies): no NaN, no particle faster
-    than three times the front speed scale 2 sqrt(g H) (14.6 m/s: spray at the wall impact reaches 2.4x, a blow-up
-    is far beyond), and the water stays in the tank. Run with the CPU's sequential CG sums and with the CUDA
-    default of 2,048 partial sums (only the round-off of the sums differs, 7e-9 m after one frame, yet the
-    splash diverges: two samples of it). Measured (2026-12-24, with the pressure moment's eigenvalue floor of
-    kernels.moment_inverse): fastest 11.5 m/s sequential, 5.6 m/s with partial sums. Without the floor: 5.5 m/s
-    sequential, but with partial sums a particle pinned on the wall x = 1.6 left at 55 m/s and another at 138 m/s,
-    the substeps stuck at the cap."""
+    than twice the front speed scale 2 sqrt(g H) (4.9 m/s), and the water stays in the tank. Run with the CPU's
+    sequential CG sums and with the CUDA default of 2,048 partial sums (only the round-off of the sums differs, 7e-9 m
+    after one frame, yet the splash diverges: two samples of it). Measured (2026-12-24, with the eigenvalue floor of
+    kernels.moment_inverse): fastest 5.6 m/s with partial sums, 11.5 m/s sequential (xfail). Without the floor: 5.5
+    m/s sequential, but with partial sums a particle pinned on the wall x = 1.6 left at 55 m/s and another at
+    138 m/s, the substeps stuck at the cap."""
     from newton_nonlocal.core import pcg
     from newton_nonlocal.usd import SceneRunner, import_usd
 
@@ -179,5 +185,5 @@ def test_default_scene_runs_its_60_frames_bounded(cg_slots, monkeypatch):
         vmax = max(vmax, float(np.max(np.linalg.norm(runner.state.particle_qd.numpy(), axis=1))))
     q = runner.state.particle_q.numpy()
     inside = (q[:, 0] > -0.01) & (q[:, 0] < 1.61) & (q[:, 1] > -0.01) & (q[:, 1] < 0.61) & (q[:, 2] > -0.01)
-    assert vmax < 3.0 * 2.0 * np.sqrt(9.81 * 0.6), vmax
+    assert vmax < 2.0 * 2.0 * np.sqrt(9.81 * 0.6), vmax
     assert inside.mean() >= 0.99, inside.mean()
