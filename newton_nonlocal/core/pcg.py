@@ -7,8 +7,9 @@ captures, and the iteration count never goes through the host. Dot products are 
 the scalar by a small kernel. A single address for all elements serialised a million atomics per dot product on
 the GPU (measured on an H200, 2026-12-24, 986 k unknowns: the update kernel with its two dot products took
 3.5 ms per call, 0.018 ms with the slots; 78 % of an SPH substep was these reductions,
-``benchmarks/sph_profile.py``). The tiled reductions of :mod:`warp.optim.linear` cost ~0.5 ms per call on the CPU backend, three quarters of a substep
-there. Used by every solver of the package (one place for the linear solver).
+``benchmarks/sph_profile.py``). The tiled reductions of :mod:`warp.optim.linear` cost ~0.5 ms per call on the
+CPU backend, three quarters of a substep there. Used by every solver of the package (one place for the linear
+solver).
 """
 
 from __future__ import annotations
