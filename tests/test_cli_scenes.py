@@ -154,21 +154,20 @@ def test_dam_break_with_crates_stays_bounded():
 
 
 @pytest.mark.parametrize("cg_slots", [
-    pytest.param("sequential", marks=pytest.mark.xfail(
-        strict=True, reason="measured 2026-12-24: fastest particle 11.5 m/s (bound 9.7): a particle in a film on the "
-        "floor has air coefficient 0 (its close in-plane neighbours and the floor's table fill A0), is solved as "
-        "interior, goes into tension (s_i = -0.24) while its neighbours sit at p = 0 and is pulled along the floor "
-        "at 1-3 m/s per substep (docs/sph.md). It passed at 5.5 m/s before the pressure moment's eigenvalue floor, "
-        "by chance of the splash: the same scene with the CG's partial sums shot a particle off a wall at 138 m/s")),
-    "2048 partial sums"])
+    "sequential",
+    pytest.param("2048 partial sums", marks=pytest.mark.xfail(
+        strict=True, reason="measured 2026-12-24: with the CG's dot products in 2,048 partial sums (the CUDA default; "
+        "only their round-off differs) a particle pinned on the wall x = 1.6 gets +144 m/s into it and -96 m/s out "
+        "of it in single substeps at frame 19 (another at 138 m/s later; substeps at the cap): the velocity update "
+        "inverts the pressure moment, whose eigenvalue normal to the wall is ~1e-3 for a film one particle thick "
+        "(1000x gain). An eigenvalue floor of 0.1 bounded it (5.6 m/s) but moved the sequential run to 11.5 m/s "
+        "and pushed a crate of dam_break_crates.usda backwards: not kept (docs/sph.md)"))])
 def test_default_scene_runs_its_60_frames_bounded(cg_slots, monkeypatch):
     """The README's main job (``dam_break.usda``, 60 frames at 30 fps, no dynamic bodies): no NaN, no particle faster
-    than twice the front speed scale 2 sqrt(g H) (4.9 m/s), and the water stays in the tank. Run with the CPU's
-    sequential CG sums and with the CUDA default of 2,048 partial sums (only the round-off of the sums differs, 7e-9 m
-    after one frame, yet the splash diverges: two samples of it). Measured (2026-12-24, with the eigenvalue floor of
-    kernels.moment_inverse): fastest 5.6 m/s with partial sums, 11.5 m/s sequential (xfail). Without the floor: 5.5
-    m/s sequential, but with partial sums a particle pinned on the wall x = 1.6 left at 55 m/s and another at
-    138 m/s, the substeps stuck at the cap."""
+    than twice the front speed scale 2 sqrt(g H) (4.9 m/s), and the water stays in the tank (measured: fastest 5.5 m/s
+    with the CPU's sequential CG sums; one spray particle of 2,250 went over a 1.6 m wall at frame 40). Also run with
+    the CUDA default of 2,048 partial sums: only the round-off of the sums differs (7e-9 m after one frame), yet the
+    splash diverges, a second sample of it (xfail)."""
     from newton_nonlocal.core import pcg
     from newton_nonlocal.usd import SceneRunner, import_usd
 

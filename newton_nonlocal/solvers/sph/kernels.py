@@ -501,31 +501,6 @@ def pressure_moment(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int, S_
     return M, S_a
 
 
-# smallest eigenvalue of the pressure moment (in units of the prototype moment) that its inverse uses
-MOMENT_FLOOR = wp.constant(0.1)
-
-
-@wp.func
-def moment_inverse(Mn: wp.mat33) -> wp.mat33:
-    """Inverse of the pressure moment ``Mn`` (units of the prototype moment) with its eigenvalues floored at
-    ``MOMENT_FLOOR``. A particle whose pressure-carrying pairs span less than a volume (a film one particle thick
-    along a wall: the wall's pairs carry no pressure and are not completed) has a near-zero eigenvalue, and the
-    plain inverse amplified the gradient along it up to 1000x (the 1e-3 regularisation): measured 2026-12-24 in
-    the default scene, a particle pinned on a wall got 144 m/s into it and 96 m/s out of it in one substep each.
-    A full neighbourhood (eigenvalues ~1) and a half-space beside a wall (~0.5) keep the plain inverse."""
-    # cheap sufficient test first (Mn is SPD): lambda_min >= det / (tr / 2)^2, so most particles skip the
-    # eigendecomposition
-    tr = Mn[0, 0] + Mn[1, 1] + Mn[2, 2]
-    if wp.determinant(Mn) >= MOMENT_FLOOR * 0.25 * tr * tr:
-        return wp.inverse(Mn)
-    Q, d = wp.eig3(Mn)
-    if wp.min(wp.min(d[0], d[1]), d[2]) >= MOMENT_FLOOR:
-        return wp.inverse(Mn)
-    D = wp.diag(wp.vec3(1.0 / wp.max(d[0], MOMENT_FLOOR), 1.0 / wp.max(d[1], MOMENT_FLOOR),
-                        1.0 / wp.max(d[2], MOMENT_FLOOR)))
-    return Q * D * wp.transpose(Q)
-
-
 @wp.kernel
 def apply_pressure(
     x: wp.array[wp.vec3],
@@ -557,9 +532,8 @@ def apply_pressure(
     gradient g. The particle velocity is therefore reconstructed from its pair velocities by least
     squares, with the moment matrix M = sum_j w_ij n_ij n_ij^T of the pairs that carry pressure: the
     fluid pairs (summed) and the virtual p = 0 air pairs (completed isotropically with the air fraction
-    a_i / A_0 of the prototype), regularised by 1e-3 of the prototype moment and inverted with its
-    eigenvalues floored at 0.1 of it (:func:`moment_inverse`). This replaces the wall-normal correction
-    of eq. (94): a particle beside a wall gets a consistent one-sided
+    a_i / A_0 of the prototype), regularised by 1e-3 of the prototype moment. This replaces
+    the wall-normal correction of eq. (94): a particle beside a wall gets a consistent one-sided
     gradient (a hydrostatic column is held, tangential slip stays free), and approach to the wall is
     stopped by the pressure through the solid divergence term of the right-hand side.
     """
@@ -599,7 +573,7 @@ def apply_pressure(
         grad += 2.0 * (s_air - si) * S_a
     # reconstruct the particle velocity from its pair velocities (moment inverse; see docstring)
     # (inverted in units of the prototype moment: M's determinant over- or underflows float32 below ~0.1 mm spacing)
-    v[i] = vi - (ah * b_inv[i] / (dt * full)) * (moment_inverse(M / full) * grad)
+    v[i] = vi - (ah * b_inv[i] / (dt * full)) * (wp.inverse(M / full) * grad)
     pressure[i] = si / (dt * dt)
 
 
