@@ -153,21 +153,17 @@ def test_dam_break_with_crates_stays_bounded():
     assert _crate_run()["vmax"] < 2.0 * 2.0 * np.sqrt(9.81 * 0.6)
 
 
-@pytest.mark.parametrize("cg_slots", [
-    "sequential",
-    pytest.param("2048 partial sums", marks=pytest.mark.xfail(
-        strict=True, reason="measured 2026-12-24: with the CG's dot products in 2,048 partial sums (the CUDA default; "
-        "only their round-off differs) a particle pinned on the wall x = 1.6 gets +144 m/s into it and -96 m/s out "
-        "of it in single substeps at frame 19 (another at 138 m/s later; substeps at the cap): the velocity update "
-        "inverts the pressure moment, whose eigenvalue normal to the wall is ~1e-3 for a film one particle thick "
-        "(1000x gain). An eigenvalue floor of 0.1 bounded it (5.6 m/s) but moved the sequential run to 11.5 m/s "
-        "and pushed a crate of dam_break_crates.usda backwards: not kept (docs/sph.md)"))])
+@pytest.mark.parametrize("cg_slots", ["sequential", "2048 partial sums"])
 def test_default_scene_runs_its_60_frames_bounded(cg_slots, monkeypatch):
     """The README's main job (``dam_break.usda``, 60 frames at 30 fps, no dynamic bodies): no NaN, no particle faster
-    than twice the front speed scale 2 sqrt(g H) (4.9 m/s), and the water stays in the tank (measured: fastest 5.5 m/s
-    with the CPU's sequential CG sums; one spray particle of 2,250 went over a 1.6 m wall at frame 40). Also run with
-    the CUDA default of 2,048 partial sums: only the round-off of the sums differs (7e-9 m after one frame), yet the
-    splash diverges, a second sample of it (xfail)."""
+    than twice the front speed scale 2 sqrt(g H) (9.7 m/s), and the water stays in the tank. Also run with the CUDA
+    default of 2,048 partial sums in the CG: only the round-off of the sums differs (7e-9 m after one frame), a
+    second sample of the splash. Measured 2026-12-24 with the floor of the pressure moment (MOMENT_FLOOR in
+    solvers/sph/kernels.py): fastest 8.65 m/s sequential, 6.17 m/s with partial sums, all water inside. Before it,
+    the partial-sum run threw a particle pinned on the wall x = 1.6 at +144 / -96 m/s in single substeps (a film
+    one particle thick on the wall, squeezed so that its density sum showed no air: no pairs normal to it, and
+    the moment inverse amplified the gradient 1000x); the sequential run was at 5.5 m/s, one spray particle of
+    2,250 over the wall."""
     from newton_nonlocal.core import pcg
     from newton_nonlocal.usd import SceneRunner, import_usd
 

@@ -1,12 +1,12 @@
 # SPDX-License-Identifier: Apache-2.0
 """Hard cases of the inelastic peridynamics (issue 5): a plastic pile at rest does not creep, a collapsing column gains
 no energy, a fast impact of a plastic and of a breakable block at dt = 1/30 s stays finite with bounded energy, bonds never break at rest; the
-(experimental) granular material: sand at rest in a box for 3 s does not creep, a fast impact on sand at dt = 1/30 s
-stays bounded with ``cg`` and with the default Jacobi-Chebyshev."""
+(experimental) granular material: a fast impact on sand at dt = 1/30 s stays bounded with ``cg`` and with the default
+Jacobi-Chebyshev (sand at rest in a box for 3 s, the long rest, is in tests/unit/test_granular.py, which shares its
+run with two shorter checks)."""
 
 import numpy as np
 import pytest
-import warp as wp
 
 import newton
 import newton_nonlocal as nn
@@ -152,38 +152,6 @@ def test_fast_impact_on_sand_stays_bounded_with_the_default_solver():
     compounding return mapping and the rest-state bias of F the bed's KE grew to 9.7 J and grains were thrown 15 m."""
     e0, e1, disp, finite = _sand_impact()
     assert finite and e1 < 0.01 * e0 and disp < 20.0, (e0, e1, disp)
-
-
-def test_sand_at_rest_in_a_box_does_not_creep_for_3_s():
-    """Card 15's creep bound (no creep > 1 spacing per 10 s) on 800 grains in a box: measured, the largest
-    displacement reaches 0.232 spacing by 0.5 s (settling) and does not change to 3 s; KE ~5e-14 J."""
-    import warnings
-
-    b = newton.ModelBuilder()
-    nn.SolverProjectivePeridynamics.register_custom_attributes(b)
-    nn.add_elastic_box(b, lower=(-0.05, -0.05, 0.0), upper=(0.05, 0.05, 0.08), spacing=0.01,
-                       material=nn.GranularMaterial(friction=1.0))
-    b.add_ground_plane()
-    for c, h in [((-0.06, 0, 0.05), (0.01, 0.07, 0.05)), ((0.06, 0, 0.05), (0.01, 0.07, 0.05)),
-                 ((0, -0.06, 0.05), (0.07, 0.01, 0.05)), ((0, 0.06, 0.05), (0.07, 0.01, 0.05))]:
-        b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2])
-    m = b.finalize("cpu")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(substeps=4, solver="cg",
-                                                                                      iterations=10))
-    st, s1 = m.state(), m.state()
-    q0 = m.particle_q.numpy()
-    d_half = None
-    for f in range(180):
-        s.step(st, s1, None, None, 1.0 / 60.0)
-        st, s1 = s1, st
-        if f == 29:
-            d_half = np.linalg.norm(st.particle_q.numpy() - q0, axis=1).max() / 0.01
-    d_end = np.linalg.norm(st.particle_q.numpy() - q0, axis=1).max() / 0.01
-    assert np.all(np.isfinite(st.particle_q.numpy()))
-    assert d_end < 0.3 and d_end - d_half < 0.25 * 2.5 / 10.0, (d_half, d_end)  # creep < 1 spacing per 10 s
-    assert _kinetic(m, st) < 1e-6, _kinetic(m, st)
 
 
 def _maxwell_impact(**cfg):

@@ -9,6 +9,7 @@ repose vs friction angle": |theta_r - phi| <= 3 deg for phi = 20-40 deg; Terzagh
 2016 for the Drucker-Prager matching).
 """
 
+import functools
 import math
 import warnings
 
@@ -100,9 +101,11 @@ def test_separating_grains_lose_their_bonds_and_meeting_grains_bond_at_the_grain
     assert np.all(np.isfinite(s0.particle_q.numpy()))
 
 
-def _sand_at_rest(frames: int = 30):
-    """10 x 10 x 8 grains in a box under gravity, ``cg`` x 10, 4 substeps: (largest displacement [spacings] per
-    frame, speeds [m/s] per frame)."""
+@functools.lru_cache(maxsize=1)
+def _sand_box_run():
+    """10 x 10 x 8 grains in a box under gravity, ``cg`` x 10, 4 substeps, 3 s (180 frames): (largest displacement
+    [spacings] per frame, speeds [m/s] per frame, kinetic energy [J] at the end, all positions finite). Run once
+    and shared by the three tests below (they are one xdist group, so one worker runs them)."""
     b = _builder()
     nn.add_elastic_box(b, lower=(-0.05, -0.05, 0.0), upper=(0.05, 0.05, 0.08), spacing=DX,
                        material=nn.GranularMaterial(friction=1.0))
@@ -114,15 +117,26 @@ def _sand_at_rest(frames: int = 30):
     s = _solver(m, substeps=4, solver="cg", iterations=10)
     s0, s1 = m.state(), m.state()
     q0 = m.particle_q.numpy()
-    disp, speed = [], []
-    for _ in range(frames):
+    disp, speed, finite = [], [], True
+    for _ in range(180):
         s.step(s0, s1, None, None, 1.0 / 60.0)
         s0, s1 = s1, s0
-        disp.append(np.linalg.norm(s0.particle_q.numpy() - q0, axis=1).max() / DX)
+        q = s0.particle_q.numpy()
+        finite = finite and bool(np.all(np.isfinite(q)))
+        disp.append(np.linalg.norm(q - q0, axis=1).max() / DX)
         speed.append(np.linalg.norm(s0.particle_qd.numpy(), axis=1))
-    return np.array(disp), np.array(speed)
+    v = s0.particle_qd.numpy()
+    ke = 0.5 * float(np.sum(m.particle_mass.numpy() * np.sum(v * v, axis=1)))
+    return np.array(disp), np.array(speed), ke, finite
 
 
+def _sand_at_rest():
+    """The first 0.5 s (30 frames) of :func:`_sand_box_run`: (displacements, speeds)."""
+    disp, speed, _, _ = _sand_box_run()
+    return disp[:30], speed[:30]
+
+
+@pytest.mark.xdist_group("sand_box")
 def test_sand_at_rest_in_a_box_stays_at_rest():
     """Card 15's 'pile at rest does not creep': 10 x 10 x 8 grains in a box under gravity, 0.5 s. Measured
     2026-12-15: the largest displacement settles at 0.172 spacing (elastic compression and the first settling) and
@@ -136,6 +150,7 @@ def test_sand_at_rest_in_a_box_stays_at_rest():
     assert speed[-1].max() < 3e-3, speed[-1].max()
 
 
+@pytest.mark.xdist_group("sand_box")
 @pytest.mark.xfail(strict=True, reason="the bound of this test before 2026-12-15 (every grain below 1 mm/s; the "
                    "speed was 0 with the earlier granular return mapping and the rest-state bias of F). Measured "
                    "2026-12-15: eight grains beside the wall corners cycled between 1.0 and 2.1 mm/s without "
@@ -145,6 +160,18 @@ def test_sand_at_rest_in_a_box_stays_at_rest():
 def test_sand_at_rest_in_a_box_comes_to_a_stop():
     disp, speed = _sand_at_rest()
     assert speed[20:].max() < 1e-3, speed[20:].max()
+
+
+@pytest.mark.xdist_group("sand_box")
+def test_sand_at_rest_in_a_box_does_not_creep_for_3_s():
+    """A long rest (promise 2; card 15's creep bound, no creep > 1 spacing per 10 s), the same box for 3 s:
+    measured, the largest displacement reaches 0.232 spacing by 0.5 s (settling) and does not change to 3 s;
+    KE ~5e-14 J. (Moved here from tests/stability/test_inelastic_hard_cases.py to share the run.)"""
+    disp, speed, ke, finite = _sand_box_run()
+    d_half, d_end = disp[29], disp[-1]
+    assert finite
+    assert d_end < 0.3 and d_end - d_half < 0.25 * 2.5 / 10.0, (d_half, d_end)  # creep < 1 spacing per 10 s
+    assert ke < 1e-6, ke
 
 
 def test_tall_sand_column_collapses_without_nan():

@@ -467,6 +467,26 @@ def wall_gradient_sum(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int) 
     return S_s
 
 
+MOMENT_FLOOR = wp.constant(0.05)
+"""Smallest eigenvalue, in units of the prototype's, of the pressure moment of a particle without air."""
+
+
+@wp.func
+def solids_on_both_sides(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int, q: wp.vec3) -> bool:
+    """Whether solids within the support face the particle at ``xi`` from both sides along the unit ``q``."""
+    plus = int(0)
+    minus = int(0)
+    for k in range(shapes.count):
+        hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
+        if hit != 0:
+            c = wp.dot(n, q)
+            if c > 0.5:
+                minus = 1  # n points from the solid to the particle: this solid lies on the -q side
+            if c < -0.5:
+                plus = 1
+    return plus != 0 and minus != 0
+
+
 @wp.func
 def pressure_moment(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int, S_b: wp.vec3, M_b: wp.mat33,
                     a: float, plane_axis: int):
@@ -498,6 +518,22 @@ def pressure_moment(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int, S_
         e = wp.vec3(0.0)
         e[plane_axis] = 1.0
         M = M - wp.outer(M * e, e) - wp.outer(e, M * e) + (wp.dot(e, M * e) + full) * wp.outer(e, e)
+    if a <= 1.0e-6 * proto.A0:
+        # no air by the density sum: a film one particle thick, squeezed along a wall so that A_b >= A_0, has no
+        # pairs normal to it, and the inverse would amplify the gradient along that direction ~1000x (measured:
+        # +144 / -96 m/s in single substeps). Floor the eigenvalues below MOMENT_FLOOR of the prototype's, except
+        # along a direction with solids on both sides (a film squeezed between a body and the floor must follow
+        # the pressure that moves the body: floored there, it let crates of dam_break_crates.usda blow up).
+        # (the eigen-decomposition only where it may bite: lam_min >= det / (trace / 2)^2 for an SPD 3x3)
+        Mu = M / full
+        half_tr = 0.5 * wp.trace(Mu)
+        if wp.determinant(Mu) < MOMENT_FLOOR * half_tr * half_tr:
+            Q, lam = wp.eig3(Mu)
+            for k in range(3):
+                if lam[k] < MOMENT_FLOOR:
+                    q = wp.vec3(Q[0, k], Q[1, k], Q[2, k])
+                    if not solids_on_both_sides(shapes, proto, xi, wi, q):
+                        M += (MOMENT_FLOOR - lam[k]) * full * wp.outer(q, q)
     return M, S_a
 
 
