@@ -495,8 +495,10 @@ def pressure_moment(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int, S_
     ``M = M_b + M_air`` (fluid pairs summed, ``M_b = sum_j w_ij d d^T / r^2``; air pairs completed as a planar
     air half-space whose normal is the direction of the missing gradient sum and whose distance reproduces the
     air coefficient ``a_i``, wall table inverted), regularised by 1e-3 of the prototype moment; solid pairs are
-    not completed (a one-sided gradient beside walls). In 2D the plane axis is decoupled. ``S_a`` is 0 where no
-    air is missing. Shared by the velocity update of both projections."""
+    not completed (a one-sided gradient beside walls). In 2D the plane axis is decoupled. Without air (``a_i = 0``)
+    eigenvalues below ``MOMENT_FLOOR`` of the prototype moment are raised to it, except along directions with
+    solids on both sides (see the comment below). ``S_a`` is 0 where no air is missing. Shared by the velocity
+    update of both projections."""
     dimf = float(proto.dim)
     full = proto.alpha0 / dimf
     M = M_b + 1.0e-3 * full * wp.identity(3, dtype=float)
