@@ -5,8 +5,9 @@ One projection step from rest is consistent with hydrostatics to within 1 % (tes
 solve reproduces p = rho g (H - z) and the velocity update holds the column, at the walls and corners too.
 
 KNOWN FAILURE (issue 2 stays open): over time a closed tank does not stay at rest. Measured (2D, H = 0.2 m,
-10 particles deep, frames of 1/60 s): max |v| 0.02 m/s after 3 frames, 0.23 after 0.5 s, 0.48 after 1 s,
-1.0 after 2 s. One projection at fixed positions is contractive (power iteration 0.999 per step with walls),
+10 particles deep, frames of 1/60 s; 2026-12-14): max |v| 0.02 m/s after 3 frames, 0.23 after 0.5 s, 0.48 after
+1 s, 1.0 after 2 s; again 2026-12-24 (the set-up of the xfail below): 0.026 after 3 frames, 0.23 after 0.5 s, 0.97
+after 1 s (0.086 at 1 s with ``density_feedback=0`` and ``cfl=0.1``; docs/sph.md, item 5 of the tank section). One projection at fixed positions is contractive (power iteration 0.999 per step with walls),
 so the growth comes from the coupling of positions and the non-adjoint velocity reconstruction; a free blob
 without gravity gains kinetic energy too, more slowly. The card's band (spurious speed <= 1e-3 sqrt(gH))
 is not met; the test is strict-xfail so that it fails (XPASS) as soon as the tank settles.
