@@ -114,17 +114,25 @@ def test_stiff_fast_impact_keeps_energy_bounded(solver):
     assert max(es) <= 1.01 * e0 and es[-1] < e0
 
 
-def _stack():
-    """A stiff block (1e8 Pa) dropped 2 mm onto a soft one (1e5 Pa) on the ground, 4 s at 1/60 s."""
+def _stack(spacing=DX, **cfg):
+    """A stiff block (1e8 Pa) dropped 2 mm onto a soft one (1e5 Pa) on the ground, 4 s at 1/60 s; both blocks 8 cm
+    cubes sampled at ``spacing``."""
     soft = nn.ElasticMaterial(youngs_modulus=1.0e5, poisson_ratio=0.3, density=1000.0, damping=5e-3, name="soft")
     stiff = nn.ElasticMaterial(youngs_modulus=1.0e8, poisson_ratio=0.3, density=1000.0, damping=1e-4, name="stiff")
     b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
-    ra = nn.add_elastic_box(b, lower=(0, 0, 0), upper=(4 * DX, 4 * DX, 4 * DX), spacing=DX, material=soft)
-    rb = nn.add_elastic_box(b, lower=(0, 0, 4 * DX + 0.002), upper=(4 * DX, 4 * DX, 8 * DX + 0.002), spacing=DX,
-                            material=stiff)
+    L = 4 * DX
+    ra = nn.add_elastic_box(b, lower=(0, 0, 0), upper=(L, L, L), spacing=spacing, material=soft)
+    rb = nn.add_elastic_box(b, lower=(0, 0, L + 0.002), upper=(L, L, 2 * L + 0.002), spacing=spacing, material=stiff)
     b.add_ground_plane()
     m = b.finalize("cpu")
-    return m, nn.SolverProjectivePeridynamics(m), np.array(list(ra)), np.array(list(rb))
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(**cfg))
+    return m, s, np.array(list(ra)), np.array(list(rb))
+
+
+def _min_gap(x, a, bb, dx):
+    """Nearest distance between the two blocks' particles [spacings] (the soft block's top layers only)."""
+    near = a[x[a][:, 2] > x[bb][:, 2].min() - 2 * dx]
+    return float(np.linalg.norm(x[near][:, None, :] - x[bb][None, :, :], axis=2).min()) / dx
 
 
 @pytest.mark.xfail(strict=True, reason="the stiff block keeps bouncing on the soft one (stiff block's mean vz "
@@ -161,6 +169,27 @@ def test_stiffness_contrast_1000x_in_contact_and_long_rest():
     assert min(gaps) > 0.9 * DX, min(gaps)  # radius sum DX (measured 1.000 DX)
     assert vmax < 0.15, vmax
     assert creep < 1e-3 * DX / 0.01, creep  # less than 0.1 mm/s of creep over the last second
+
+
+@pytest.mark.parametrize("contact_iterations", [
+    None,
+    pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=(
+        "measured 2026-12-24: with 2 contact passes per substep (the fixed count before the passes became adaptive) "
+        "the stiff block, which falls g dt^2 = 0.27 spacing per 1/60 s substep at 1 cm, settles into the soft block's "
+        "top layer (nearest gap 0.649 spacing, 91 of 180 frames below 0.9; the same stack at 2 cm keeps 1.000)"))),
+])
+def test_stiffness_contrast_at_finer_spacing_keeps_the_bodies_apart(contact_iterations):
+    """The stack at 1 cm (1,024 particles; found by the soak run of benchmarks/stability_soak.py): 3 s, the bodies
+    never come closer than 0.9 spacing (the radius sum is 1 spacing), no NaN. Measured with the default adaptive
+    passes (until no pair overlaps by more than 1 % of its radius sum, at most 64): nearest gap 0.991 spacing,
+    6.2 passes per substep on average, 26 at most."""
+    dx = 0.5 * DX
+    cfg = {} if contact_iterations is None else dict(contact_iterations=contact_iterations)
+    m, s, a, bb = _stack(spacing=dx, **cfg)
+    gaps = []
+    _run(m, s, 180, 1 / 60, record=lambda k, st: gaps.append(_min_gap(st.particle_q.numpy(), a, bb, dx)))
+    assert s.stats()["nan"] == 0
+    assert min(gaps) > 0.9, min(gaps)
 
 
 def _drape():

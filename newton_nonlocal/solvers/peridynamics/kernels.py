@@ -679,9 +679,11 @@ def self_contact(
     coarse: int,
     y_out: wp.array[wp.vec3],
     body_contact: wp.array[wp.int32],
+    pen_max: wp.array[float],
 ):
     """Contact between particles of different bodies (position-based, Jacobi-averaged, with Coulomb friction
-    on the relative tangential displacement of the step)."""
+    on the relative tangential displacement of the step). ``pen_max[0]``: largest penetration met, in units of the
+    pair's radius sum (read by :func:`contact_continue`)."""
     i = wp.tid()
     yi = y_in[i]
     if active[i] == 0 or collide[i] == 0 or inv_mass[i] == 0.0:
@@ -708,6 +710,7 @@ def self_contact(
                 j = jn
                 continue
             n = dvec / d
+            wp.atomic_max(pen_max, 0, (rr - d) / rr)
             wi = inv_mass[i]
             wj = inv_mass[j]
             share = wi / (wi + wj)
@@ -730,6 +733,20 @@ def self_contact(
         y_out[i] = yi + dsum / float(cnt)
     else:
         y_out[i] = yi
+
+
+@wp.kernel
+def contact_continue(pen_max: wp.array[float], passes: wp.array[wp.int32], max_passes: int, tolerance: float,
+                     flag: wp.array[wp.int32]):
+    """After a body-body contact pass: another one while a pair still overlaps by more than ``tolerance`` of its
+    radius sum and fewer than ``max_passes`` ran this substep (``passes[0]``; ``passes[1]`` counts the step's)."""
+    passes[0] = passes[0] + 1
+    passes[1] = passes[1] + 1
+    if pen_max[0] > tolerance and passes[0] < max_passes:
+        flag[0] = 1
+    else:
+        flag[0] = 0
+    pen_max[0] = 0.0
 
 
 @wp.func

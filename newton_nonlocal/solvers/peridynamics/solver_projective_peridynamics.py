@@ -196,6 +196,9 @@ class _SelfContact(Effect):
         self.inv_cell = 1.0 / (2.0 * solver._r_max)
         self.tmp = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.y = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.pen_max = wp.zeros(1, dtype=float, device=dev)
+        self.passes = wp.zeros(2, dtype=wp.int32, device=dev)  # this substep's passes, this step's passes
+        self.flag = wp.zeros(1, dtype=wp.int32, device=dev)
 
     def apply(self, ctx):
         s = self.solver
@@ -204,16 +207,26 @@ class _SelfContact(Effect):
         self.launch(_copy_current, dim=s._n, inputs=[e.y_buf, e.scal, self.y], device=dev)
         if s._coarse:
             s._body_contact.zero_()  # this substep's body-body contacts, read by the next substep's sweeps
-        c = self.cells
-        for _ in range(s.config.contact_iterations):
-            c.build(self.y, s._active, s._world, self.inv_cell, launch=s.pipeline.launcher(self.name))
-            self.launch(kernels.self_contact, dim=s._n,
-                        inputs=[c.head, c.next, c.mask, self.inv_cell, self.y, s._x_n, s._body, s._active, s._collide,
-                                s.model.particle_inv_mass, s._radius, s._fric, s._world, s._r_max, s._stats,
-                                s._coarse],
-                        outputs=[self.tmp, s._body_contact], device=dev)
-            self.launch(_copy_back, dim=s._n, inputs=[self.tmp, self.y], device=dev)
+        self.passes[0:1].zero_()
+        self.pen_max.zero_()
+        self.flag.fill_(1)
+        wp.capture_while(self.flag, self._pass)  # until no pair overlaps more than contact_tolerance (capped)
         self.launch(_write_current, dim=s._n, inputs=[self.y, e.scal, e.y_buf], device=dev)
+
+    def _pass(self):
+        s = self.solver
+        dev = s.device
+        c = self.cells
+        c.build(self.y, s._active, s._world, self.inv_cell, launch=s.pipeline.launcher(self.name))
+        self.launch(kernels.self_contact, dim=s._n,
+                    inputs=[c.head, c.next, c.mask, self.inv_cell, self.y, s._x_n, s._body, s._active, s._collide,
+                            s.model.particle_inv_mass, s._radius, s._fric, s._world, s._r_max, s._stats,
+                            s._coarse],
+                    outputs=[self.tmp, s._body_contact, self.pen_max], device=dev)
+        self.launch(_copy_back, dim=s._n, inputs=[self.tmp, self.y], device=dev)
+        self.launch(kernels.contact_continue, dim=1,
+                    inputs=[self.pen_max, self.passes, int(s.config.contact_iterations),
+                            float(s.config.contact_tolerance)], outputs=[self.flag], device=dev)
 
 
 class _Fracture(Effect):
@@ -506,8 +519,14 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         because surface particles keep most of the bonds that carry axial loads."""
         self_collision: bool = True
         """Contact between different bodies of one world (only runs if a world holds two or more bodies)."""
-        contact_iterations: int = 2
-        """Jacobi passes of the body-body contact per substep."""
+        contact_iterations: int = 64
+        """Accuracy knob: cap on the Jacobi passes of the body-body contact per substep (the passes stop earlier, once no
+        pair overlaps by more than ``contact_tolerance``; the count is in :meth:`stats`, ``contact_passes``). Until
+        2026-12-24 a fixed 2 passes: a 100 MPa block on a 0.1 MPa one at 1 cm spacing sank to 0.65 spacing (radius
+        sum 1); measured in tests/stability/test_peridynamics_hard_cases.py."""
+        contact_tolerance: float = 0.01
+        """Accuracy knob: the body-body contact passes of a substep stop when no pair overlaps by more than this
+        fraction of its radius sum."""
         anderson_depth: int = 0
         """Anderson acceleration of the local/global iteration (Walker & Ni 2011; Peng et al. 2018 for projective
         dynamics) with this many previous iterates, 1..6 (0: off; replaces the Chebyshev weights). For stiff,
@@ -578,6 +597,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                 bad("anderson_depth", "must be an integer in [0, 6]")
             if self.contact_iterations < 1:
                 bad("contact_iterations", "must be >= 1")
+            if not (0.0 < self.contact_tolerance < 1.0):
+                bad("contact_tolerance", "must be a fraction of the radius sum in (0, 1), e.g. 0.01")
             if not (self.drag >= 0.0 and math.isfinite(self.drag)):
                 bad("drag", "must be >= 0 [1/s]")
             if not (0.0 < self.regularization < 0.1):
@@ -1147,6 +1168,9 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                 wp.copy(state_out.body_qd, state_in.body_qd)
         self._bind_bodies(state_in.body_q, state_in.body_qd)
         self._stats.zero_()
+        sc = self.pipeline.get("self_contact")
+        if sc is not None:
+            sc.passes.zero_()
         eff = self.pipeline.get("body_reaction")
         if eff is not None:
             eff.impulse.zero_()
@@ -1185,10 +1209,11 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         ``nan`` (non-finite positions met), ``contacts`` (body-body contact pairs), ``substeps``, ``plastic``
         (particle-iterations that yielded; 0 without plastic materials), ``broken`` (bond directions broken in
         the last step; fracture), ``granular_overflow`` (granular particles only: the largest neighbour count that
-        did not fit ``Config.granular_bonds`` since the solver was made, 0 if none).
+        did not fit ``Config.granular_bonds`` since the solver was made, 0 if none); ``contact_passes`` (body-body contact passes run in the step, all substeps).
         """
         st = self._stats.numpy()
         gr = self.pipeline.get("granular")
+        sc = self.pipeline.get("self_contact")
         return {
             "granular_overflow": int(gr.overflow.numpy()[0]) if gr is not None else 0,
             "iterations": int(st[kernels.ST_ITER]),
@@ -1199,6 +1224,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
             "substeps": int(st[kernels.ST_SUBSTEPS]),
             "plastic": int(st[kernels.ST_PLASTIC]),
             "broken": int(st[kernels.ST_BROKEN]),
+            "contact_passes": int(sc.passes.numpy()[1]) if sc is not None else 0,
         }
 
     def _evaluate(self, y: wp.array | None, h: float):
