@@ -23,6 +23,8 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
     (``docs/data/mixing_cost.csv``, ``docs/img/mixing_cost.png``);
 4f. ``coupling_cost.py``: the peridynamics-rigid lagged coupling against its step rate (a box at rest on a pad:
     wrench error; a 2 m/s impact: energy gained) (``docs/data/coupling_cost.csv``, ``docs/img/coupling_cost.png``);
+4f2. ``pd_contact_cost.py --docs``: the peridynamic body-body contact's ``contact_tolerance`` against its passes and
+   wall time (a stiff cube on a soft one, ``docs/data/pd_contact_cost.csv``, ``docs/img/pd_contact_cost.png``);
 4g. ``capillary_waves.py``: a capillary-wave pulse's speed against the wave equation for the substep, spacing and
     ``wave_damping`` (``docs/data/capillary_waves.csv``, ``docs/img/capillary_waves.png``);
 4h. ``viscoelastic_cost.py``: the Maxwell fluid's relaxation against its closed form for five substeps
@@ -110,6 +112,8 @@ def run_studies(out: Path) -> list[str]:
     shutil.copy(out / "coupling_cost.csv", DATA / "coupling_cost.csv")
     shutil.copy(out / "coupling_cost.png", IMG / "coupling_cost.png")
     log.append(f"coupling_cost.py: {w:.0f} s")
+    w = _run("pd_contact_cost.py", ["--docs"], out)
+    log.append(f"pd_contact_cost.py --docs: {w:.0f} s")
     w = _run("capillary_waves.py", [], out)
     shutil.copy(out / "capillary_waves.csv", DATA / "capillary_waves.csv")
     shutil.copy(out / "capillary_waves.png", IMG / "capillary_waves.png")
@@ -353,6 +357,20 @@ def compose(log: list[str]) -> Path:
         flags = pareto([(max(e, 1e-9), c) for _, e, c, _, _ in pts])
         for (name, e, c, ei, sp), p in zip(pts, flags):
             lines.append(f"| {name} | {e:.1e} | {sp:.1e} m/s | {ei:.3g} | {c:.1f} s | {'**P**' if p else ''} |")
+    if (DATA / "pd_contact_cost.csv").exists():
+        rows = _rows(DATA / "pd_contact_cost.csv")
+        pts = [(r["setting"], float(r["overlap"]), float(r["wall_s_per_sim_s"]), float(r["passes_per_substep"]))
+               for r in rows]
+        lines += ["", "## SolverProjectivePeridynamics: body-body contact passes", "",
+                  "Error: the deepest overlap of a 100 MPa cube resting on a 0.1 MPa cube over 3 s, in spacings "
+                  "(1 cm; the radius sum is one spacing) (`benchmarks/pd_contact_cost.py`, the scene of "
+                  "`tests/stability/test_peridynamics_hard_cases.py`). The knob is `contact_tolerance` (adaptive "
+                  "passes) or a capped pass count. Cost: wall time per simulated second. **P** marks the Pareto front.",
+                  "", "![contact accuracy vs cost](img/pd_contact_cost.png)", "",
+                  "| setting | deepest overlap | passes / substep | wall / sim s | Pareto |", "|---|---|---|---|---|"]
+        flags = pareto([(max(e, 1e-9), c) for _, e, c, _ in pts])
+        for (name, e, c, ps), p in zip(pts, flags):
+            lines.append(f"| {name} | {e:.3f} | {ps:.1f} | {c:.2f} s | {'**P**' if p else ''} |")
     md = ROOT / "docs" / "accuracy-cost.md"
     md.write_text("\n".join(lines) + "\n")
     _plot(sph, peer, pd, IMG / "accuracy_cost_pareto.png")

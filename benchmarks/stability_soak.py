@@ -138,20 +138,10 @@ def _pd_record(s, st, t, extra):
 
 
 def case_pd_stack(device, scale, seconds):
-    import newton
-    import newton_nonlocal as nn
+    from newton_nonlocal.scenes import min_gap, stiff_on_soft_stack
 
-    dx, n = 0.02 / scale, 4
-    soft = nn.ElasticMaterial(youngs_modulus=1.0e5, poisson_ratio=0.3, density=1000.0, damping=5e-3, name="soft")
-    stiff = nn.ElasticMaterial(youngs_modulus=1.0e8, poisson_ratio=0.3, density=1000.0, damping=1e-4, name="stiff")
-    b = newton.ModelBuilder(gravity=(0.0, 0.0, -G))
-    L = n * 0.02
-    ra = nn.add_elastic_box(b, lower=(0, 0, 0), upper=(L, L, L), spacing=dx, material=soft)
-    rb = nn.add_elastic_box(b, lower=(0, 0, L + 0.002), upper=(L, L, 2 * L + 0.002), spacing=dx, material=stiff)
-    b.add_ground_plane()
-    m = b.finalize(device)
-    s = nn.SolverProjectivePeridynamics(m)
-    a, bb = np.array(list(ra)), np.array(list(rb))
+    dx = 0.02 / scale
+    m, s, a, bb = stiff_on_soft_stack(dx, device)
     st = [m.state(), m.state()]
 
     def step():
@@ -160,13 +150,8 @@ def case_pd_stack(device, scale, seconds):
 
     def record(f):
         x = st[0].particle_q.numpy()
-        top_low = x[bb][:, 2].min()
-        gap = float("inf")
-        near_a = a[x[a][:, 2] > top_low - 2 * dx]  # only the soft block's top layers can touch the stiff one
-        for k in range(0, len(bb), 256):
-            d = np.linalg.norm(x[near_a][:, None, :] - x[bb[k:k + 256]][None, :, :], axis=2)
-            gap = min(gap, float(d.min()))
-        return _pd_record(s, st[0], (f + 1) / 60.0, dict(gap=gap / dx, com_z=float(x[bb][:, 2].mean())))
+        return _pd_record(s, st[0], (f + 1) / 60.0, dict(gap=min_gap(x, a, bb, dx), com_z=float(x[bb][:, 2].mean()),
+                                                         contact_passes=s.stats()["contact_passes"]))
 
     series, wall = _loop("pd_stack", int(round(seconds * 60)), step, record)
     late = [r for r in series if r["t"] >= 1.0]

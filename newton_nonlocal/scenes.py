@@ -48,6 +48,8 @@ __all__ = [
     "lagged_rigid_step",
     "box_on_pad",
     "run_lagged",
+    "stiff_on_soft_stack",
+    "min_gap",
     "load_reference_csv",
 ]
 
@@ -434,6 +436,36 @@ def box_on_pad(box_z: float, box_density: float, *, gravity: bool = True, pad: b
         return b
 
     return builder(True).finalize("cpu"), builder(False).finalize("cpu")
+
+
+def stiff_on_soft_stack(spacing: float = 0.02, device="cpu", **config):
+    """Hard case of body-body contact (1000x stiffness contrast): a stiff 8 cm cube (E = 100 MPa) dropped 2 mm onto a
+    soft one (E = 0.1 MPa) on the ground, both sampled at ``spacing`` [m]. ``config``: fields of
+    ``SolverProjectivePeridynamics.Config``. Returns ``(model, solver, soft indices, stiff indices)``."""
+    from .solvers.peridynamics.solver_projective_peridynamics import SolverProjectivePeridynamics
+
+    soft = ElasticMaterial(youngs_modulus=1.0e5, poisson_ratio=0.3, density=1000.0, damping=5e-3, name="soft")
+    stiff = ElasticMaterial(youngs_modulus=1.0e8, poisson_ratio=0.3, density=1000.0, damping=1e-4, name="stiff")
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    L = 0.08
+    ra = add_elastic_box(b, lower=(0, 0, 0), upper=(L, L, L), spacing=spacing, material=soft)
+    rb = add_elastic_box(b, lower=(0, 0, L + 0.002), upper=(L, L, 2 * L + 0.002), spacing=spacing, material=stiff)
+    b.add_ground_plane()
+    m = b.finalize(device)
+    s = SolverProjectivePeridynamics(m, SolverProjectivePeridynamics.Config(**config))
+    return m, s, np.array(list(ra)), np.array(list(rb))
+
+
+def min_gap(x: np.ndarray, a: np.ndarray, b: np.ndarray, spacing: float) -> float:
+    """Nearest distance between the particles ``a`` and ``b`` of two bodies stacked along z (``b`` on top) in units of
+    ``spacing`` (only ``a``'s particles within two spacings below ``b``'s lowest are compared)."""
+    near = a[x[a][:, 2] > x[b][:, 2].min() - 2.0 * spacing]
+    if len(near) == 0:
+        return float("inf")
+    d = float("inf")
+    for k in range(0, len(b), 256):
+        d = min(d, float(np.linalg.norm(x[near][:, None, :] - x[b[k:k + 256]][None, :, :], axis=2).min()))
+    return d / spacing
 
 
 def run_lagged(particle_model, rigid_model, frames: int, fps: float, **config):

@@ -9,6 +9,7 @@ import warp as wp
 
 import newton
 import newton_nonlocal as nn
+from newton_nonlocal.scenes import min_gap, stiff_on_soft_stack
 
 DX = 0.02
 
@@ -115,24 +116,8 @@ def test_stiff_fast_impact_keeps_energy_bounded(solver):
 
 
 def _stack(spacing=DX, **cfg):
-    """A stiff block (1e8 Pa) dropped 2 mm onto a soft one (1e5 Pa) on the ground, 4 s at 1/60 s; both blocks 8 cm
-    cubes sampled at ``spacing``."""
-    soft = nn.ElasticMaterial(youngs_modulus=1.0e5, poisson_ratio=0.3, density=1000.0, damping=5e-3, name="soft")
-    stiff = nn.ElasticMaterial(youngs_modulus=1.0e8, poisson_ratio=0.3, density=1000.0, damping=1e-4, name="stiff")
-    b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
-    L = 4 * DX
-    ra = nn.add_elastic_box(b, lower=(0, 0, 0), upper=(L, L, L), spacing=spacing, material=soft)
-    rb = nn.add_elastic_box(b, lower=(0, 0, L + 0.002), upper=(L, L, 2 * L + 0.002), spacing=spacing, material=stiff)
-    b.add_ground_plane()
-    m = b.finalize("cpu")
-    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(**cfg))
-    return m, s, np.array(list(ra)), np.array(list(rb))
-
-
-def _min_gap(x, a, bb, dx):
-    """Nearest distance between the two blocks' particles [spacings] (the soft block's top layers only)."""
-    near = a[x[a][:, 2] > x[bb][:, 2].min() - 2 * dx]
-    return float(np.linalg.norm(x[near][:, None, :] - x[bb][None, :, :], axis=2).min()) / dx
+    """A stiff block (1e8 Pa) dropped 2 mm onto a soft one (1e5 Pa) on the ground (``scenes.stiff_on_soft_stack``)."""
+    return stiff_on_soft_stack(spacing, **cfg)
 
 
 @pytest.mark.xfail(strict=True, reason="the stiff block keeps bouncing on the soft one (stiff block's mean vz "
@@ -187,7 +172,7 @@ def test_stiffness_contrast_at_finer_spacing_keeps_the_bodies_apart(contact_iter
     cfg = {} if contact_iterations is None else dict(contact_iterations=contact_iterations)
     m, s, a, bb = _stack(spacing=dx, **cfg)
     gaps = []
-    _run(m, s, 180, 1 / 60, record=lambda k, st: gaps.append(_min_gap(st.particle_q.numpy(), a, bb, dx)))
+    _run(m, s, 180, 1 / 60, record=lambda k, st: gaps.append(min_gap(st.particle_q.numpy(), a, bb, dx)))
     assert s.stats()["nan"] == 0
     assert min(gaps) > 0.9, min(gaps)
 
