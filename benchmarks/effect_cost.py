@@ -85,7 +85,7 @@ def run(variant: str, frames: int, device: str) -> dict:
 
 
 def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False, fracture: bool = False,
-           granular: bool = False, single: bool = False, viscoelastic: bool = False) -> dict:
+           granular: bool = False, single: bool = False, viscoelastic: bool = False, config: dict | None = None) -> dict:
     """SolverProjectivePeridynamics: two rubber blocks dropped on each other (two bodies in one world, so
     ``self_contact`` runs unless switched off). ``plastic``: the same rubber as a PlasticMaterial whose cohesion
     (1 GPa) is never reached, so the flow is the elastic one and the difference is the plasticity effect's cost.
@@ -117,7 +117,8 @@ def run_pd(self_collision: bool, frames: int, device: str, plastic: bool = False
     b.add_ground_plane()
     m = b.finalize(device)
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(solver="cg", iterations=10,
-                                                                                  self_collision=self_collision))
+                                                                                  self_collision=self_collision,
+                                                                                  **(config or {})))
     st = m.state()
     s.step(st, st, None, None, 1.0 / 60.0)
     s.pipeline.launch_counts.clear()

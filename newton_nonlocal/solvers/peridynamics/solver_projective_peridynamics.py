@@ -523,7 +523,8 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         """Accuracy knob: cap on the Jacobi passes of the body-body contact per substep (the passes stop earlier, once no
         pair overlaps by more than ``contact_tolerance``; the count is in :meth:`stats`, ``contact_passes``). Until
         2026-12-24 a fixed 2 passes: a 100 MPa block on a 0.1 MPa one at 1 cm spacing sank to 0.65 spacing (radius
-        sum 1); measured in tests/stability/test_peridynamics_hard_cases.py."""
+        sum 1); measured in tests/stability/test_peridynamics_hard_cases.py. Where the passes stall above the tolerance
+        (two rubber blocks dropped on each other) they run to the cap: +60 % wall time there (docs/peridynamics.md)."""
         contact_tolerance: float = 0.01
         """Accuracy knob: the body-body contact passes of a substep stop when no pair overlaps by more than this
         fraction of its radius sum."""
