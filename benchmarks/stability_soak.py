@@ -163,16 +163,10 @@ def case_pd_stack(device, scale, seconds):
 
 
 def case_pd_cloth(device, scale, seconds):
-    import newton
     import newton_nonlocal as nn
+    from newton_nonlocal.scenes import cloth_over_sphere
 
-    cloth = nn.ElasticMaterial(youngs_modulus=1e5, poisson_ratio=0.2, density=300.0, damping=1e-3,
-                               deviatoric_fraction=0.05, name="soft cloth")
-    b = newton.ModelBuilder(gravity=(0.0, 0.0, -G))
-    nn.add_cloth_grid(b, center=(0, 0, 0.16), size=(0.4, 0.4), spacing=0.02 / scale, thickness=1e-3, material=cloth)
-    b.add_shape_sphere(-1, xform=wp.transform((0.0, 0.0, 0.0), wp.quat_identity()), radius=0.1)
-    b.add_ground_plane(height=-0.12)
-    m = b.finalize(device)
+    m = cloth_over_sphere(0.02 / scale, device)
     mass = m.particle_mass.numpy()
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=20, substeps=2))
     st = [m.state(), m.state()]
@@ -197,18 +191,11 @@ def case_pd_cloth(device, scale, seconds):
 
 
 def case_sand_box(device, scale, seconds):
-    import newton
     import newton_nonlocal as nn
+    from newton_nonlocal.scenes import sand_in_box
 
     dx = 0.01 / scale
-    b = newton.ModelBuilder(gravity=(0.0, 0.0, -G))
-    nn.add_elastic_box(b, lower=(-0.05, -0.05, 0.0), upper=(0.05, 0.05, 0.08), spacing=dx,
-                       material=nn.GranularMaterial(friction=1.0))
-    b.add_ground_plane()
-    for c, h in [((-0.06, 0, 0.05), (0.01, 0.07, 0.05)), ((0.06, 0, 0.05), (0.01, 0.07, 0.05)),
-                 ((0, -0.06, 0.05), (0.07, 0.01, 0.05)), ((0, 0.06, 0.05), (0.07, 0.01, 0.05))]:
-        b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2])
-    m = b.finalize(device)
+    m = sand_in_box(dx, device)
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(substeps=4, solver="cg",
                                                                                  iterations=10))
     q0 = m.particle_q.numpy()

@@ -16,7 +16,7 @@ import newton
 
 from .authoring import (add_cloth_grid, add_elastic_box, add_fluid_box, add_fluid_particles, add_fluid_sphere,
                         pin_particles)
-from .materials import ElasticMaterial, FluidMaterial, PlasticMaterial, ViscoelasticMaterial
+from .materials import ElasticMaterial, FluidMaterial, GranularMaterial, PlasticMaterial, ViscoelasticMaterial
 from .solvers.sph.solver_nonlocal_sph import SolverNonlocalSPH
 
 __all__ = [
@@ -50,6 +50,8 @@ __all__ = [
     "run_lagged",
     "stiff_on_soft_stack",
     "min_gap",
+    "cloth_over_sphere",
+    "sand_in_box",
     "load_reference_csv",
 ]
 
@@ -454,6 +456,34 @@ def stiff_on_soft_stack(spacing: float = 0.02, device="cpu", **config):
     m = b.finalize(device)
     s = SolverProjectivePeridynamics(m, SolverProjectivePeridynamics.Config(**config))
     return m, s, np.array(list(ra)), np.array(list(rb))
+
+
+def cloth_over_sphere(spacing: float = 0.02, device="cpu"):
+    """Hard case of thin sheets: a 40 cm cloth (E = 0.1 MPa, 1 mm thick, sampled at ``spacing`` [m]) 16 cm above the
+    centre of a 10 cm sphere, the ground at -0.12 m. Returns the finalized model."""
+    cloth = ElasticMaterial(youngs_modulus=1e5, poisson_ratio=0.2, density=300.0, damping=1e-3,
+                            deviatoric_fraction=0.05, name="soft cloth")
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    add_cloth_grid(b, center=(0, 0, 0.16), size=(0.4, 0.4), spacing=spacing, thickness=1e-3, material=cloth)
+    b.add_shape_sphere(-1, xform=wp.transform((0.0, 0.0, 0.0), wp.quat_identity()), radius=0.1)
+    b.add_ground_plane(height=-0.12)
+    return b.finalize(device)
+
+
+def sand_in_box(spacing: float = 0.01, device="cpu"):
+    """Granular rest (card 15's 'a pile at rest does not creep'): a 10 x 10 x 8 cm block of ``GranularMaterial(friction
+    = 1.0)`` grains (``spacing`` [m]) on the ground inside four walls. Returns the finalized model."""
+    from .solvers.peridynamics.solver_projective_peridynamics import SolverProjectivePeridynamics
+
+    b = newton.ModelBuilder()
+    SolverProjectivePeridynamics.register_custom_attributes(b)
+    add_elastic_box(b, lower=(-0.05, -0.05, 0.0), upper=(0.05, 0.05, 0.08), spacing=spacing,
+                    material=GranularMaterial(friction=1.0))
+    b.add_ground_plane()
+    for c, h in [((-0.06, 0, 0.05), (0.01, 0.07, 0.05)), ((0.06, 0, 0.05), (0.01, 0.07, 0.05)),
+                 ((0, -0.06, 0.05), (0.07, 0.01, 0.05)), ((0, 0.06, 0.05), (0.07, 0.01, 0.05))]:
+        b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2])
+    return b.finalize(device)
 
 
 def min_gap(x: np.ndarray, a: np.ndarray, b: np.ndarray, spacing: float) -> float:

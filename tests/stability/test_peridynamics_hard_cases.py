@@ -9,7 +9,7 @@ import warp as wp
 
 import newton
 import newton_nonlocal as nn
-from newton_nonlocal.scenes import min_gap, stiff_on_soft_stack
+from newton_nonlocal.scenes import cloth_over_sphere, min_gap, stiff_on_soft_stack
 
 DX = 0.02
 
@@ -179,13 +179,7 @@ def test_stiffness_contrast_at_finer_spacing_keeps_the_bodies_apart(contact_iter
 
 def _drape():
     """A 40 cm cloth (E = 0.1 MPa, 1 mm) dropped on a 10 cm sphere, 90 frames of 1/60 s: (solver, rest, final)."""
-    cloth = nn.ElasticMaterial(youngs_modulus=1e5, poisson_ratio=0.2, density=300.0, damping=1e-3,
-                               deviatoric_fraction=0.05, name="soft cloth")
-    b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
-    nn.add_cloth_grid(b, center=(0, 0, 0.16), size=(0.4, 0.4), spacing=0.02, thickness=1e-3, material=cloth)
-    b.add_shape_sphere(-1, xform=wp.transform((0.0, 0.0, 0.0), wp.quat_identity()), radius=0.1)
-    b.add_ground_plane(height=-0.12)
-    m = b.finalize("cpu")
+    m = cloth_over_sphere(0.02)
     s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(iterations=20, substeps=2))
     X = m.particle_q.numpy()
     return s, X, _run(m, s, 90, 1 / 60).particle_q.numpy()

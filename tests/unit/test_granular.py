@@ -15,10 +15,10 @@ import warnings
 
 import numpy as np
 import pytest
-import warp as wp
 
 import newton
 import newton_nonlocal as nn
+from newton_nonlocal.scenes import sand_in_box
 
 DX = 0.01
 
@@ -106,14 +106,7 @@ def _sand_box_run():
     """10 x 10 x 8 grains in a box under gravity, ``cg`` x 10, 4 substeps, 3 s (180 frames): (largest displacement
     [spacings] per frame, speeds [m/s] per frame, kinetic energy [J] at the end, all positions finite). Run once
     and shared by the three tests below (they are one xdist group, so one worker runs them)."""
-    b = _builder()
-    nn.add_elastic_box(b, lower=(-0.05, -0.05, 0.0), upper=(0.05, 0.05, 0.08), spacing=DX,
-                       material=nn.GranularMaterial(friction=1.0))
-    b.add_ground_plane()
-    for c, h in [((-0.06, 0, 0.05), (0.01, 0.07, 0.05)), ((0.06, 0, 0.05), (0.01, 0.07, 0.05)),
-                 ((0, -0.06, 0.05), (0.07, 0.01, 0.05)), ((0, 0.06, 0.05), (0.07, 0.01, 0.05))]:
-        b.add_shape_box(-1, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2])
-    m = b.finalize("cpu")
+    m = sand_in_box(DX)
     s = _solver(m, substeps=4, solver="cg", iterations=10)
     s0, s1 = m.state(), m.state()
     q0 = m.particle_q.numpy()
