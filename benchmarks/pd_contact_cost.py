@@ -3,10 +3,11 @@
 
 Case (``scenes.stiff_on_soft_stack``, as in ``tests/stability/test_peridynamics_hard_cases.py``): a 100 MPa cube on
 a 0.1 MPa cube at 1 cm spacing (1,024 particles), 3 s in frames of 1/60 s (one substep each). Error: the deepest
-overlap of the two bodies over the run, ``1 - min gap / spacing`` (the radius sum is one spacing). The knob: the
-adaptive passes' ``contact_tolerance`` (passes stop once no pair overlaps by more than it, at most 64), and capped
-counts (``contact_iterations = k`` with a tolerance of 1e-9: ``k`` passes unless no pair overlaps at all; a fixed 2
-was the default before 2026-12-24). Cost: wall seconds per simulated second on this machine, and the passes per substep.
+overlap of the two bodies over the run, ``1 - min gap / spacing`` (the radius sum is one spacing). The knobs: where the
+contact acts (``contact_in_solve``: as constraints of every local/global iteration, then passes after the solve, the
+default since 2026-12-24; or only passes after the solve), the adaptive passes' ``contact_tolerance`` (passes stop
+once no pair overlaps by more than it, at most 64), and capped counts (``contact_iterations = k`` with a tolerance of
+1e-9: ``k`` passes unless no pair overlaps at all; a fixed 2 after the solve was the default before 2026-12-24). Cost: wall seconds per simulated second on this machine, and the passes per substep.
 
     python3 benchmarks/pd_contact_cost.py [--out out/benchmarks] [--docs]
 
@@ -28,13 +29,15 @@ from _common import REPO_ROOT, accuracy_cost_plot, machine_info, print_table, wr
 
 from newton_nonlocal.scenes import min_gap, stiff_on_soft_stack  # noqa: E402 (the test's scene, one place)
 
-SETTINGS = [("fixed 2", dict(contact_iterations=2, contact_tolerance=1e-9)),
-            ("at most 8, tol 1e-9", dict(contact_iterations=8, contact_tolerance=1e-9)),
-            ("tol 0.2", dict(contact_tolerance=0.2)),
-            ("tol 0.05", dict(contact_tolerance=0.05)),
-            ("tol 0.01 (default)", dict(contact_tolerance=0.01)),
-            ("tol 0.002", dict(contact_tolerance=0.002))]
-
+_AFTER = dict(contact_in_solve=False)  # contact only after the solve (the only mode before 2026-12-24)
+SETTINGS = [("after solve, fixed 2", dict(_AFTER, contact_iterations=2, contact_tolerance=1e-9)),
+            ("after solve, tol 0.05", dict(_AFTER, contact_tolerance=0.05)),
+            ("after solve, tol 0.01", dict(_AFTER, contact_tolerance=0.01)),
+            ("after solve, tol 0.002", dict(_AFTER, contact_tolerance=0.002)),
+            ("in solve, fixed 1", dict(contact_iterations=1, contact_tolerance=1e-9)),
+            ("in solve, tol 0.05", dict(contact_tolerance=0.05)),
+            ("in solve, tol 0.01 (default)", dict(contact_tolerance=0.01)),
+            ("in solve, tol 0.002", dict(contact_tolerance=0.002))]
 
 def run(cfg: dict, seconds: float = 3.0, dx: float = 0.01) -> dict:
     m, s, a, b = stiff_on_soft_stack(dx, **cfg)

@@ -120,20 +120,27 @@ def _stack(spacing=DX, **cfg):
     return stiff_on_soft_stack(spacing, **cfg)
 
 
-@pytest.mark.xfail(strict=True, reason="the stiff block keeps bouncing on the soft one (stiff block's mean vz "
-                   "+-0.06-0.08 m/s between 1 and 4 s, airborne at times; fastest particle 0.037 m/s at 4 s): the "
-                   "body-body contact acts after the solve, where the Jacobi sweeps cannot pass its push through the "
-                   "stiff block (measured 2026-12-15; it 'rested' before only because it fell at ~7 % of g)")
-def test_stiffness_contrast_1000x_comes_to_rest():
-    m, s, a, bb = _stack()
+@pytest.mark.parametrize("in_solve", [
+    True,
+    pytest.param(False, marks=pytest.mark.xfail(strict=True, reason=(
+        "body-body contact only after the solve (contact_in_solve=False, the only mode before 2026-12-24): the stiff "
+        "block keeps bouncing on the soft one (its mean vz +-0.06-0.10 m/s between 1 and 4 s, airborne at times): "
+        "the passes after the solve push the contact layers apart and the next solve's elasticity puts them back "
+        "(overlap 0.5-0.8 radius sums at the first pass, measured)"))),
+])
+def test_stiffness_contrast_1000x_comes_to_rest(in_solve):
+    """The stack comes to rest: after 4 s no particle is faster than 5 mm/s. Measured with the body-body contact in
+    the solve (default): fastest particle 0.002 m/s at 4 s, the stiff block's centre at 0.1197 m (2 mm gap, 0.8 %
+    strain of the soft block expected: 0.1194 m)."""
+    m, s, a, bb = _stack(contact_in_solve=in_solve)
     st = _run(m, s, 240, 1 / 60)
     assert np.abs(st.particle_qd.numpy()).max() < 5e-3
 
 
 def test_stiffness_contrast_1000x_in_contact_and_long_rest():
     """The stack above: no NaN, the bodies do not interpenetrate, the motion stays bounded and the stack does not
-    creep (measured: gap never below the radius sum, fastest particle <= 0.085 m/s, creep 0.5 mm over the last
-    second). Coming to rest is the strict xfail above."""
+    creep (measured 2026-12-24 with the contact in the solve: gap never below the radius sum, fastest particle 0.002
+    m/s, creep 0.02 mm over the last second; with the contact only after the solve, before: 0.085 m/s and 0.5 mm)."""
     m, s, a, bb = _stack()
     assert "self_contact" in s.active_effects
     gaps = []
@@ -156,20 +163,23 @@ def test_stiffness_contrast_1000x_in_contact_and_long_rest():
     assert creep < 1e-3 * DX / 0.01, creep  # less than 0.1 mm/s of creep over the last second
 
 
-@pytest.mark.parametrize("contact_iterations", [
-    None,
-    pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=(
-        "measured 2026-12-24: with 2 contact passes per substep (the fixed count before the passes became adaptive) "
-        "the stiff block, which falls g dt^2 = 0.27 spacing per 1/60 s substep at 1 cm, settles into the soft block's "
-        "top layer (nearest gap 0.649 spacing, 91 of 180 frames below 0.9; the same stack at 2 cm keeps 1.000)"))),
-])
-def test_stiffness_contrast_at_finer_spacing_keeps_the_bodies_apart(contact_iterations):
+@pytest.mark.parametrize("cfg", [
+    {},
+    {"contact_iterations": 2},
+    {"contact_in_solve": False},
+    pytest.param({"contact_in_solve": False, "contact_iterations": 2}, marks=pytest.mark.xfail(strict=True, reason=(
+        "measured 2026-12-24: with the contact only after the solve and 2 passes per substep (the fixed count before "
+        "the passes became adaptive) the stiff block, which falls g dt^2 = 0.27 spacing per 1/60 s substep at 1 cm, "
+        "settles into the soft block's top layer (nearest gap 0.649 spacing, 91 of 180 frames below 0.9; the same "
+        "stack at 2 cm keeps 1.000)"))),
+], ids=["default", "2_passes", "after_solve", "after_solve_2_passes"])
+def test_stiffness_contrast_at_finer_spacing_keeps_the_bodies_apart(cfg):
     """The stack at 1 cm (1,024 particles; found by the soak run of benchmarks/stability_soak.py): 3 s, the bodies
-    never come closer than 0.9 spacing (the radius sum is 1 spacing), no NaN. Measured with the default adaptive
-    passes (until no pair overlaps by more than 1 % of its radius sum, at most 64): nearest gap 0.991 spacing,
-    6.2 passes per substep on average, 26 at most."""
+    never come closer than 0.9 spacing (the radius sum is 1 spacing), no NaN. Measured 2026-12-24 (180 frames):
+    default (contact in the solve, adaptive passes after it): nearest gap 1.000 spacing, 1.0 pass per substep (the
+    first pass finds no overlap above 1 %); the same with at most 2 passes: 1.000; contact only after the solve with
+    adaptive passes: 0.991, 6.2 passes per substep on average, 26 at most."""
     dx = 0.5 * DX
-    cfg = {} if contact_iterations is None else dict(contact_iterations=contact_iterations)
     m, s, a, bb = _stack(spacing=dx, **cfg)
     gaps = []
     _run(m, s, 180, 1 / 60, record=lambda k, st: gaps.append(min_gap(st.particle_q.numpy(), a, bb, dx)))
@@ -336,6 +346,50 @@ def test_sliding_block_stops_at_the_coulomb_distance(solver):
     d, vmax = _slide(solver)
     assert abs(d / (1.0 / (2 * 0.6 * 9.81)) - 1.0) < 0.1, d
     assert vmax < 0.005, vmax  # stopped, no stick-slip dither
+
+
+def _slide_stack(**cfg) -> tuple[float, float, float]:
+    """Two 5 cm blocks of :func:`_slide`, one on the other, sliding together at 1 m/s on the ground: the lower one's
+    friction 0.3 (against the ground: 0.3), the upper one's 0.9 (between the blocks: the mean, 0.6); 1 s of 1/60 s
+    frames (2 substeps). Returns the travel of the lower and the upper block's centres [m] and the upper block's
+    mean height [m] at the end."""
+    mats = [nn.ElasticMaterial(youngs_modulus=2e5, poisson_ratio=0.3, density=1000.0, friction=mu, name=f"mu{mu}")
+            for mu in (0.3, 0.9)]
+    b = newton.ModelBuilder()
+    ra = nn.add_elastic_box(b, lower=(0, 0, 0), upper=(0.05, 0.05, 0.05), spacing=0.01, material=mats[0],
+                            velocity=(1.0, 0.0, 0.0))
+    rb = nn.add_elastic_box(b, lower=(0, 0, 0.05), upper=(0.05, 0.05, 0.10), spacing=0.01, material=mats[1],
+                            velocity=(1.0, 0.0, 0.0))
+    b.add_ground_plane()
+    m = b.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(substeps=2, **cfg))
+    a, bb = np.array(list(ra)), np.array(list(rb))
+    x0 = m.particle_q.numpy()
+    x = _run(m, s, 60, 1.0 / 60.0).particle_q.numpy()
+    assert s.stats()["nan"] == 0
+    return float((x[a, 0] - x0[a, 0]).mean()), float((x[bb, 0] - x0[bb, 0]).mean()), float(x[bb, 2].mean())
+
+
+@pytest.mark.parametrize("cfg", [
+    {},
+    pytest.param({"contact_in_solve": False}, marks=pytest.mark.xfail(strict=True, reason=(
+        "measured 2026-12-24: with the body-body contact only after the solve the bodies in contact were left out of "
+        "the coarse translation correction, and the Jacobi sweeps pass the floor's friction through the stack one "
+        "bond per sweep: the pair slid 0.92 m in 1 s"))),
+    pytest.param({"solver": "cg"}, marks=pytest.mark.xfail(strict=True, reason=(
+        "measured 2026-12-24: with cg x 20 the floor stops the lower block after 0.155 m, but the upper one slides "
+        "off it (0.281 m): the friction between bodies in the solve is bounded by the contact penalty's normal force "
+        "at the iterate, which carries only part of the load (the passes after the solve carry the rest); the same "
+        "with the contact only after the solve (0.113 / 0.213 m). Per-contact normal forces are the fix (not built)"))),
+], ids=["default", "after_solve", "cg"])
+def test_sliding_stack_stops_together_at_the_coulomb_distance(cfg):
+    """Coulomb: the floor carries both blocks, so the pair stops after v^2 / (2 mu g) = 0.170 m (mu = 0.3); the upper
+    block needs 0.3 g of the 0.6 g its friction on the lower one allows, so it rides along. Measured 2026-12-24
+    (default): 0.150 m (-12 %) and 0.1505 m, the upper block still on top."""
+    da, db, zb = _slide_stack(**cfg)
+    assert abs(da / (1.0 / (2 * 0.3 * 9.81)) - 1.0) < 0.15, da
+    assert abs(db - da) < 0.01, (da, db)  # rides along
+    assert zb > 0.07, zb  # still on top (its centre starts at 0.075 m)
 
 
 def _incline(theta_deg: float, mu: float, solver: str, T: float = 0.5):

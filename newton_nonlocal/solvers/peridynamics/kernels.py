@@ -249,6 +249,24 @@ def predict(
         y_star[i] = p
 
 
+@wp.func
+def own_diagonal(i: int, mass: wp.array[float], inv_h: float, bond_start: wp.array[wp.int32],
+                 bond_j: wp.array[wp.int32], bond_xi: wp.array[wp.vec3], vol: wp.array[float],
+                 coef: wp.array[wp.vec4], damp: wp.array[float]) -> float:
+    """Particle ``i``'s own diagonal of the global matrix, ``m/h^2 + sum_j K_ij`` (bonds and their damping)
+    [N/m]: the scale of its contact penalties."""
+    diag = mass[i] * inv_h * inv_h
+    cf = coef[i]
+    for b in range(bond_start[i], bond_start[i + 1]):
+        j = bond_j[b]
+        if j == i:  # broken bond
+            continue
+        r = wp.length(bond_xi[b])
+        w = 2.0 * vol[i] * vol[j] / (r * r)
+        diag += w * (coef_sum(cf) * (1.0 + damp[i] * inv_h) + coef_sum(coef[j]) * (1.0 + damp[j] * inv_h))
+    return diag
+
+
 @wp.kernel
 def local_step(
     y_buf: wp.array2d[wp.vec3],
@@ -393,15 +411,7 @@ def local_step(
                         break
         if cw > 0.0 or fri != 0:
             inv_h = 1.0 / h
-            diag = mass[i] * inv_h * inv_h
-            for b in range(bond_start[i], bond_start[i + 1]):
-                j = bond_j[b]
-                if j == i:  # broken bond
-                    continue
-                r = wp.length(bond_xi[b])
-                w = 2.0 * vol[i] * vol[j] / (r * r)
-                diag += w * (coef_sum(cf) * (1.0 + damp[i] * inv_h) + coef_sum(coef[j]) * (1.0 + damp[j] * inv_h))
-            wc = contact_weight * diag
+            wc = contact_weight * own_diagonal(i, mass, inv_h, bond_start, bond_j, bond_xi, vol, coef, damp)
             if cw > 0.0:
                 cw = wc
             if fri != 0:
@@ -437,8 +447,9 @@ def local_step(
     c_weight[i] = cw
     c_normal[i] = cn
     if f_slots > 0:  # friction arrays are one entry long without friction (nothing written, reads give 0)
-        c_tw[i] = ctw
         c_force[i] = cfo
+    if c_tw.shape[0] == c_weight.shape[0]:  # also kept for body-body friction in the solve (body_contact_targets)
+        c_tw[i] = ctw
 
 
 @wp.func
@@ -735,6 +746,133 @@ def self_contact(
         y_out[i] = yi
 
 
+COARSE_BAND = wp.constant(0.25)
+"""Bodies closer than ``1 + COARSE_BAND`` radius sums to another body skip the coarse correction
+(:func:`body_contact_targets`)."""
+
+
+@wp.kernel
+def body_contact_targets(
+    head: wp.array[wp.int32],
+    nxt: wp.array[wp.int32],
+    mask: int,
+    inv_cell: float,
+    y: wp.array[wp.vec3],
+    x_n: wp.array[wp.vec3],
+    body: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    collide: wp.array[wp.int32],
+    inv_mass: wp.array[float],
+    mass: wp.array[float],
+    radius: wp.array[float],
+    fric: wp.array[float],
+    world: wp.array[wp.int32],
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    vol: wp.array[float],
+    coef: wp.array[wp.vec4],
+    damp: wp.array[float],
+    timer: wp.array[float],
+    contact_weight: float,
+    c_force: wp.array[wp.vec3],
+    coarse: int,
+    c_target: wp.array[wp.vec3],
+    c_weight: wp.array[float],
+    c_normal: wp.array[wp.vec3],
+    c_tw: wp.array[float],
+    body_contact: wp.array[wp.int32],
+    bc_flag: wp.array[wp.int32],
+):
+    """Body-body contact inside the solve (after :func:`local_step`, at the current iterate ``y``). A particle
+    overlapping particles of other bodies gets the constraint ``w/2 |y - p|^2``, ``w = contact_weight x`` its own
+    diagonal, in the slot of a shape contact (normal weight ``c_weight`` = sticking weight ``c_tw`` = ``w``):
+
+    - normal part ``d_n``: the sum over its overlapping pairs of its inverse-mass share of the overlap along the
+      pair's normal, cut to the largest single share (a flat patch of several pairs pushes no further than one;
+      opposed pairs cancel); ``n = d_n / |d_n|``;
+    - tangential part ``d_t``: per pair, minus its share of the pair's relative tangential motion over the step,
+      cut to ``mu`` times its normal share (Coulomb's cone on the penalty forces, which share the weight), summed
+      and cut to the largest pair's;
+    - ``p = y + d_n + d_t``.
+
+    The other particle of each pair gets the mirror constraint from its own walk, so that the solve moves both bodies
+    apart against their elasticity and inertia; the passes of :func:`self_contact` after the solve remove what
+    overlap is left. A particle that already holds a shape contact (or shape friction) keeps that one. ``c_tw`` is
+    one entry long when the solver has no friction arrays: then the contact is frictionless here. ``bc_flag[i]``: 1
+where this kernel set the slot (read by :func:`friction_load_solve`).
+
+    With ``coarse``, a body within ``COARSE_BAND`` radius sums of another body skips the coarse translation
+    correction for the rest of the substep (``body_contact``, read by :func:`momentum_fix`): the correction shifts
+    each body alone against its residual, and two bodies pressed together were both shifted into each other's
+    contact every sweep (a stiff block on a soft one crept 3 cm a second, measured); flagged only while they
+    overlapped, a resting block was shifted into the other in the first sweep of each substep and bounced."""
+    i = wp.tid()
+    has_tw = c_tw.shape[0] == y.shape[0]
+    bc_flag[i] = 0
+    if active[i] == 0 or collide[i] == 0 or inv_mass[i] == 0.0:
+        return
+    if c_weight[i] > 0.0 or friction_entry(c_tw, i) > 0.0 or wp.length_sq(friction_entry(c_force, i)) > 0.0:
+        return
+    yi = y[i]
+    mi = yi - x_n[i]
+    d_n = wp.vec3(0.0)
+    d_t = wp.vec3(0.0)
+    n_max = float(0.0)
+    t_max = float(0.0)
+    near = int(0)
+    wi_ = world[i]
+    ci = cell_of(yi, inv_cell)
+    for c3 in range(27):
+        c = wp.vec3i(ci[0] + c3 % 3 - 1, ci[1] + (c3 // 3) % 3 - 1, ci[2] + c3 // 9 - 1)
+        j = head[cell_bucket(c, wi_, mask)]
+        while j >= 0:
+            jn = nxt[j]
+            cj = cell_of(y[j], inv_cell)
+            ok = cj[0] == c[0] and cj[1] == c[1] and cj[2] == c[2] and world[j] == wi_
+            if not ok or j == i or body[j] == body[i] or active[j] == 0 or collide[j] == 0:
+                j = jn
+                continue
+            dvec = yi - y[j]
+            d = wp.length(dvec)
+            rr = radius[i] + radius[j]
+            if d < rr * (1.0 + COARSE_BAND):
+                near = 1
+            if d >= rr or d < 1.0e-12:
+                j = jn
+                continue
+            nij = dvec / d
+            share = inv_mass[i] / (inv_mass[i] + inv_mass[j])
+            pen = (rr - d) * share
+            d_n += pen * nij
+            n_max = wp.max(n_max, pen)
+            rel = mi - (y[j] - x_n[j])
+            rt = (rel - wp.dot(rel, nij) * nij) * share
+            lt = wp.length(rt)
+            if lt > 1.0e-12:
+                mu = 0.5 * (fric[i] + fric[j])
+                dt = wp.min(1.0, mu * pen / lt) * rt
+                d_t -= dt
+                t_max = wp.max(t_max, wp.length(dt))
+            j = jn
+    if coarse != 0 and near != 0:
+        body_contact[body[i]] = 1
+    L = wp.length(d_n)
+    if L < 1.0e-12:
+        return
+    n = d_n / L
+    T = wp.length(d_t)
+    if T > t_max:
+        d_t = d_t * (t_max / T)
+    w = contact_weight * own_diagonal(i, mass, 1.0 / timer[1], bond_start, bond_j, bond_xi, vol, coef, damp)
+    c_target[i] = yi + wp.min(L, n_max) * n + d_t
+    c_weight[i] = w
+    c_normal[i] = n
+    bc_flag[i] = 1
+    if has_tw:
+        c_tw[i] = w
+
+
 @wp.kernel
 def contact_continue(pen_max: wp.array[float], passes: wp.array[wp.int32], max_passes: int, tolerance: float,
                      flag: wp.array[wp.int32]):
@@ -860,11 +998,18 @@ def friction_load_solve(
     f_free: wp.array[wp.int32],
     timer: wp.array[float],
     slots: int,
+    c_target: wp.array[wp.vec3],
+    c_weight: wp.array[float],
+    c_normal: wp.array[wp.vec3],
+    c_tw: wp.array[float],
+    bc_flag: wp.array[wp.int32],
     load: wp.array[wp.vec3],
 ):
     """First half of a free body's contact load [N], after the elasticity solve and before self-contact (so that
-    other bodies' pushes do not count as load): ``sum_i m_i (y_i - y*_i) / h^2``; the bond forces cancel in that
-    sum, so it holds at any iteration count. In newtons, not ``kg m``: the next substep may have another ``h`` (the
+    other bodies' pushes do not count as load): ``sum_i m_i (y_i - y*_i) / h^2``, less the body-body contact
+    forces of the solve (particles with ``bc_flag``, :func:`body_contact_targets`; counted, a block under another
+    one saw the upper block's push cancel its floor's reaction, and the sliding pair slid 0.95 m instead of 0.085,
+    measured); the bond forces cancel in that sum, so it holds at any iteration count. In newtons, not ``kg m``: the next substep may have another ``h`` (the
     CFL substep count grows with speed; a load read with the new ``h`` made a block sliding down a 30 degree
     incline stick at once, measured). Body ``b``'s sums go to slot ``b * slots + i % slots``."""
     i = wp.tid()
@@ -875,7 +1020,10 @@ def friction_load_solve(
         return
     y = y_buf[int(scal[SC_K]) % 3, i]
     inv_h = 1.0 / timer[1]
-    wp.atomic_add(load, b * slots + i % slots, (mass[i] * inv_h * inv_h) * (y - y_star[i]))
+    f = (mass[i] * inv_h * inv_h) * (y - y_star[i])
+    if friction_entry(bc_flag, i) != 0:
+        f = f - contact_force(c_weight[i], friction_entry(c_tw, i), c_normal[i], wp.vec3(0.0), c_target[i] - y)
+    wp.atomic_add(load, b * slots + i % slots, f)
 
 
 @wp.kernel
@@ -1134,6 +1282,7 @@ def momentum_error(
     body_free: wp.array[wp.int32],
     timer: wp.array[float],
     slots: int,
+    bc_flag: wp.array[wp.int32],
     body_sum: wp.array[wp.vec3],
     body_den: wp.array[wp.mat33],
 ):
@@ -1143,7 +1292,9 @@ def momentum_error(
     truncated Jacobi/Chebyshev iteration leaves almost all of it in the rigid translation, its slowest mode (a
     free-falling stiff block fell at 7 % of g with 20 sweeps before this correction, measured). Body ``b``'s sums
     are spread over ``slots`` partial sums (``b * slots + i % slots``; :func:`slot_reduce` adds them up), so
-    that a large body's particles do not all hit one address."""
+    that a large body's particles do not all hit one address. Body-body contact terms (``bc_flag``,
+    :func:`body_contact_targets`) are left out: bodies in contact are shifted together (:func:`group_reduce`), and a
+    common shift does not change their overlaps."""
     i = wp.tid()
     if active[i] == 0:
         return
@@ -1157,6 +1308,9 @@ def momentum_error(
     k = b * slots + i % slots
     n = c_normal[i]
     ctw = friction_entry(c_tw, i)
+    if friction_entry(bc_flag, i) != 0:
+        cw = 0.0
+        ctw = 0.0
     wp.atomic_add(body_sum, k,
                   m_h2 * (y - y_star[i]) - contact_force(cw, ctw, n, friction_entry(c_force, i), c_target[i] - y))
     wp.atomic_add(body_den, k, m_h2 * wp.identity(n=3, dtype=float) + contact_matrix(cw, ctw, n))
@@ -1176,6 +1330,32 @@ def slot_reduce(slots: int, body_sum: wp.array[wp.vec3], body_den: wp.array[Any]
     body_den[b * slots] = d
 
 
+GROUP_RELAXATION = wp.constant(0.5)
+"""Fraction of the coarse shift that bodies in contact get together (:func:`momentum_fix`). The full shift is the
+exact minimiser along the common translation only while the contact set stays fixed: with it the stiff-on-soft stack
+of tests/stability/test_peridynamics_hard_cases.py slipped now and then at rest (up to 0.049 m/s within 7 s); with
+0.5 it stays at rest (0.000 m/s), and a two-block stack sliding on a floor stops after 0.150 m (Coulomb: 0.170 m).
+Measured 2026-12-24."""
+
+
+@wp.kernel
+def group_reduce(body_sum: wp.array[wp.vec3], body_den: wp.array[wp.mat33], body_free: wp.array[wp.int32],
+                 coarse_skip: wp.array[wp.int32], body_contact: wp.array[wp.int32], body_group: wp.array[wp.int32],
+                 slots: int, group_sum: wp.array[wp.vec3], group_den: wp.array[wp.mat33]):
+    """The coarse correction's sums of the free bodies in contact with other bodies (``body_contact``), per world
+    (``body_group``: world + 1): :func:`momentum_fix` shifts them together. Shifted one by one, each against its own
+    residual, two bodies pressed together were both shifted into each other every sweep (a stiff block on a soft one
+    crept 3 cm a second, measured); left out of the correction, a stack of two blocks sliding on a floor hardly
+    slowed down (the Jacobi sweeps pass the floor's friction through the stack one bond per sweep; measured 0.95 m
+    instead of 0.17 m)."""
+    b = wp.tid()
+    if body_free[b] == 0 or coarse_skip[b] != 0 or body_contact[b] == 0:
+        return
+    g = body_group[b]
+    wp.atomic_add(group_sum, g, body_sum[b * slots])
+    wp.atomic_add(group_den, g, body_den[b * slots])
+
+
 wp.overload(slot_reduce, {"body_den": wp.array[wp.vec3]})
 wp.overload(slot_reduce, {"body_den": wp.array[wp.mat33]})
 
@@ -1192,25 +1372,37 @@ def momentum_fix(
     coarse_skip: wp.array[wp.int32],
     body_contact: wp.array[wp.int32],
     slots: int,
+    grouped: int,
+    body_group: wp.array[wp.int32],
+    group_sum: wp.array[wp.vec3],
+    group_den: wp.array[wp.mat33],
 ):
     """The coarse (rigid-translation) correction of each free body after a sweep: a uniform shift that zeroes its
     translational residual (it changes no bond); not for bodies beside a dynamic shape this iteration
     (``coarse_skip``: that push comes in the finalize pass; corrected anyway, a box on a pad kept a 3 mm/s heave,
-    measured) nor for bodies in contact with another body in the last substep (``body_contact``, set by
-    :func:`self_contact`, which also acts after the solve: a stiff block on a soft one kept 9 mm/s). With contact terms in the residual a resting body stays put
+    measured). Bodies in contact with another body (``body_contact``, set by :func:`body_contact_targets` and
+    :func:`self_contact`) are shifted together, by their world's group sums (:func:`group_reduce`); without the
+    contact in the solve (``grouped`` 0) they are left out (a stiff block on a soft one kept 9 mm/s). With contact terms in the residual a resting body stays put
     (with the local step's ``contact_margin`` its contacts stay engaged; without the margin a stiff block on the ground jittered at
     ~0.01 m/s, measured)."""
     i = wp.tid()
     if active[i] == 0:
         return
     b = body[i]
-    if body_free[b] == 0 or coarse_skip[b] != 0 or body_contact[b] != 0:
+    if body_free[b] == 0 or coarse_skip[b] != 0:
         return
     # the new iterate and the one before it (Chebyshev extrapolates their difference, which stays unchanged)
     k = int(scal[SC_K])
     # the body's translational matrix sum_i (m_i / h^2 I + C_i) is SPD (C_i: contact_matrix, tilted normals
     # couple the axes: a per-axis division drove a block on a 20 degree incline uphill at 24 m/s, measured)
-    dy = wp.inverse(body_den[b * slots]) * body_sum[b * slots]
+    dy = wp.vec3(0.0)
+    if body_contact[b] != 0:
+        if grouped == 0:
+            return  # no group sums (body-body contact only after the solve): left out, as before 2026-12-24
+        g = body_group[b]
+        dy = GROUP_RELAXATION * (wp.inverse(group_den[g]) * group_sum[g])
+    else:
+        dy = wp.inverse(body_den[b * slots]) * body_sum[b * slots]
     y_buf[(k + 1) % 3, i] = y_buf[(k + 1) % 3, i] - dy
     y_buf[k % 3, i] = y_buf[k % 3, i] - dy
 

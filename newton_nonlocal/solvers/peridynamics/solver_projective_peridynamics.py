@@ -68,8 +68,10 @@ class _Elasticity(Effect):
         # friction against solids: tangential (sticking) weight of the contact and sliding force [N]; one zero
         # entry each without friction (kernels.friction_entry reads entry 0 then, nothing writes it)
         nf = n if solver._friction_on else 1
-        self.c_tw = wp.zeros(nf, dtype=float, device=dev)
+        self.c_tw = wp.zeros(n if solver._friction_on or solver._contact_in_solve else 1, dtype=float, device=dev)
         self.c_force = wp.zeros(nf, dtype=wp.vec3, device=dev)
+        # particles whose contact slot holds a body-body contact (kernels.body_contact_targets); one zero entry without
+        self.bc_flag = wp.zeros(n if solver._contact_in_solve else 1, dtype=wp.int32, device=dev)
         self.y_buf = wp.zeros((3, n), dtype=wp.vec3, device=dev)
         self.scal = wp.zeros(4, dtype=float, device=dev)
         self.flag = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -99,14 +101,23 @@ class _Elasticity(Effect):
         s._body_den.zero_()
         self.launch(kernels.momentum_error, dim=s._n,
                     inputs=[self.y_buf, self.scal, s._y_star, self.c_target, self.c_weight, self.c_normal, self.c_tw, self.c_force,
-                            s.model.particle_mass, s._active, s._body, s._body_free, s._timer, s._coarse_slots],
+                            s.model.particle_mass, s._active, s._body, s._body_free, s._timer, s._coarse_slots,
+                            self.bc_flag],
                     outputs=[s._body_sum, s._body_den], device=s.device)
         if s._coarse_slots > 1:
             self.launch(kernels.slot_reduce, dim=s._body_free.shape[0],
                         inputs=[s._coarse_slots], outputs=[s._body_sum, s._body_den], device=s.device)
+        grouped = int(s._contact_in_solve)
+        if grouped:
+            s._group_sum.zero_()
+            s._group_den.zero_()
+            self.launch(kernels.group_reduce, dim=s._body_free.shape[0],
+                        inputs=[s._body_sum, s._body_den, s._body_free, s._coarse_skip, s._body_contact, s._body_group,
+                                s._coarse_slots], outputs=[s._group_sum, s._group_den], device=s.device)
         self.launch(kernels.momentum_fix, dim=s._n,
                     inputs=[self.y_buf, self.scal, s._active, s._body, s._body_free, s._body_sum, s._body_den,
-                            s._coarse_skip, s._body_contact, s._coarse_slots], device=s.device)
+                            s._coarse_skip, s._body_contact, s._coarse_slots, grouped, s._body_group, s._group_sum,
+                            s._group_den], device=s.device)
 
     def _anderson(self):
         s = self.solver
@@ -148,6 +159,8 @@ class _Elasticity(Effect):
         if s._coarse:
             s._coarse_skip.zero_()
         self.local()
+        if s._contact_in_solve:
+            s.pipeline.get("self_contact").targets()
         if self.cg is None:
             self.launch(kernels.jacobi_step, dim=s._n,
                         inputs=[self.y_buf, self.scal, s._x_n, s._y_star, s._bond_start, s._bond_j, s._bond_xi,
@@ -213,6 +226,22 @@ class _SelfContact(Effect):
         wp.capture_while(self.flag, self._pass)  # until no pair overlaps more than contact_tolerance (capped)
         self.launch(_write_current, dim=s._n, inputs=[self.y, e.scal, e.y_buf], device=dev)
 
+    def targets(self):
+        """Inside each local/global iteration, after the local step: the body-body contact constraints at the
+        current iterate (:func:`kernels.body_contact_targets`; ``Config.contact_in_solve``)."""
+        s = self.solver
+        e = s.pipeline.get("elasticity")
+        dev = s.device
+        c = self.cells
+        self.launch(_copy_current, dim=s._n, inputs=[e.y_buf, e.scal, self.y], device=dev)
+        c.build(self.y, s._active, s._world, self.inv_cell, launch=s.pipeline.launcher(self.name))
+        self.launch(kernels.body_contact_targets, dim=s._n,
+                    inputs=[c.head, c.next, c.mask, self.inv_cell, self.y, s._x_n, s._body, s._active, s._collide,
+                            s.model.particle_inv_mass, s.model.particle_mass, s._radius, s._fric, s._world,
+                            s._bond_start, s._bond_j, s._bond_xi, s._vol, s._coef, s._damp, s._timer,
+                            s.config.contact_weight, e.c_force, s._coarse],
+                    outputs=[e.c_target, e.c_weight, e.c_normal, e.c_tw, s._body_contact, e.bc_flag], device=dev)
+
     def _pass(self):
         s = self.solver
         dev = s.device
@@ -277,7 +306,8 @@ class _FrictionLoad(Effect):
         s._f_count.zero_()
         self.launch(kernels.friction_load_solve, dim=s._n,
                     inputs=[e.y_buf, e.scal, s._y_star, s.model.particle_mass, s._active, s._body, s._f_free,
-                            s._timer, s._f_slots], outputs=[s._f_load], device=s.device)
+                            s._timer, s._f_slots, e.c_target, e.c_weight, e.c_normal, e.c_tw, e.bc_flag],
+                    outputs=[s._f_load], device=s.device)
 
 
 class _Friction(Effect):
@@ -525,6 +555,11 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         2026-12-24 a fixed 2 passes: a 100 MPa block on a 0.1 MPa one at 1 cm spacing sank to 0.65 spacing (radius
         sum 1); measured in tests/stability/test_peridynamics_hard_cases.py. Where the passes stall above the tolerance
         (two rubber blocks dropped on each other) they run to the cap: +60 % wall time there (docs/peridynamics.md)."""
+        contact_in_solve: bool = True
+        """Body-body contact as constraints of the local/global iteration (:func:`kernels.body_contact_targets`,
+        rebuilt at every iteration), so that the solve pushes the bodies apart against their elasticity and inertia;
+        the passes after the solve then only remove what is left. Off: contact only after the solve (before
+        2026-12-24; measured in docs/peridynamics.md)."""
         contact_tolerance: float = 0.01
         """Accuracy knob: the body-body contact passes of a substep stop when no pair overlaps by more than this
         fraction of its radius sum."""
@@ -896,6 +931,19 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                 stacklevel=2)
         if self._granular:
             self.pipeline.add(_Granular(self, gmask, pspacing))
+        bodies_per_world = self._bodies_per_world(body, pd)
+        self._contact_in_solve = bool(cfg.self_collision and bodies_per_world > 1 and cfg.contact_in_solve)
+        # the coarse correction of bodies in contact: one group per world (index world + 1), only when both run
+        ng, nbg = 1, 1
+        bgroup = np.zeros(1, np.int32)
+        if self._coarse and self._contact_in_solve:
+            pw = model.particle_world.numpy()
+            bgroup = np.zeros(nbody, np.int32)
+            bgroup[body[pd]] = np.maximum(pw[pd], -1) + 1
+            ng, nbg = int(bgroup.max()) + 1, bgroup.shape[0]
+        self._body_group = wp.array(bgroup[:nbg], dtype=wp.int32, device=dev)
+        self._group_sum = wp.zeros(ng, dtype=wp.vec3, device=dev)
+        self._group_den = wp.zeros(ng, dtype=wp.mat33, device=dev)
         self.pipeline.add(_Predict(self))
         self.pipeline.add(_Elasticity(self))
         if self._plastic:
@@ -907,7 +955,6 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
                     "with 20 iterations x 1 substep, collapsed to 0.72 H0 with 20 x 2 and to 0.68 H0 converged "
                     "(80 x 4; docs/peridynamics.md); use substeps >= 2 where collapse loads matter",
                     stacklevel=2)
-        bodies_per_world = self._bodies_per_world(body, pd)
         if self._friction_on:
             self.pipeline.add(_FrictionLoad(self))
         if cfg.self_collision and bodies_per_world > 1:
