@@ -364,8 +364,12 @@ def compose(log: list[str]) -> Path:
         lines += ["", "## SolverProjectivePeridynamics: body-body contact passes", "",
                   "Error: the deepest overlap of a 100 MPa cube resting on a 0.1 MPa cube over 3 s, in spacings "
                   "(1 cm; the radius sum is one spacing) (`benchmarks/pd_contact_cost.py`, the scene of "
-                  "`tests/stability/test_peridynamics_hard_cases.py`). The knob is `contact_tolerance` (adaptive "
-                  "passes) or a capped pass count. Cost: wall time per simulated second. **P** marks the Pareto front.",
+                  "`tests/stability/test_peridynamics_hard_cases.py`). The knobs: where the contact acts "
+                  "(`contact_in_solve`: constraints of every local/global iteration plus passes after the solve, the "
+                  "default; or passes after the solve only), `contact_tolerance` (adaptive passes) or a capped pass "
+                  "count. Cost: wall time per simulated second on the 2-core CPU machine; rows doing the same work "
+                  "(the in-solve rows all run 1.0 pass per substep) spread by up to 25 %, so read differences below "
+                  "that as noise. **P** marks the Pareto front.",
                   "", "![contact accuracy vs cost](img/pd_contact_cost.png)", "",
                   "| setting | deepest overlap | passes / substep | wall / sim s | Pareto |", "|---|---|---|---|---|"]
         flags = pareto([(max(e, 1e-9), c) for _, e, c, _ in pts])

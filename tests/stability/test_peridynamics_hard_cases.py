@@ -129,9 +129,9 @@ def _stack(spacing=DX, **cfg):
         "(overlap 0.5-0.8 radius sums at the first pass, measured)"))),
 ])
 def test_stiffness_contrast_1000x_comes_to_rest(in_solve):
-    """The stack comes to rest: after 4 s no particle is faster than 5 mm/s. Measured with the body-body contact in
-    the solve (default): fastest particle 0.002 m/s at 4 s, the stiff block's centre at 0.1197 m (2 mm gap, 0.8 %
-    strain of the soft block expected: 0.1194 m)."""
+    """The stack comes to rest: after 4 s no particle is faster than 5 mm/s. Measured 2026-12-24 with the body-body
+    contact in the solve (default): fastest particle < 1 mm/s from 1 s on, the stiff block's centre at 0.1195 m
+    (the soft block's 0.8 % strain under the stiff one's weight predicts 0.1194 m)."""
     m, s, a, bb = _stack(contact_in_solve=in_solve)
     st = _run(m, s, 240, 1 / 60)
     assert np.abs(st.particle_qd.numpy()).max() < 5e-3
@@ -139,8 +139,8 @@ def test_stiffness_contrast_1000x_comes_to_rest(in_solve):
 
 def test_stiffness_contrast_1000x_in_contact_and_long_rest():
     """The stack above: no NaN, the bodies do not interpenetrate, the motion stays bounded and the stack does not
-    creep (measured 2026-12-24 with the contact in the solve: gap never below the radius sum, fastest particle 0.002
-    m/s, creep 0.02 mm over the last second; with the contact only after the solve, before: 0.085 m/s and 0.5 mm)."""
+    creep (measured 2026-12-24 with the contact in the solve: gap never below the radius sum, fastest particle 8e-5
+    m/s, creep 0.007 mm over the last second; with the contact only after the solve, before: 0.085 m/s and 0.5 mm)."""
     m, s, a, bb = _stack()
     assert "self_contact" in s.active_effects
     gaps = []

@@ -196,8 +196,9 @@ class _Elasticity(Effect):
 
 
 class _SelfContact(Effect):
-    """Contact between different bodies (position-based, with friction); on when a world holds more than one
-    body and ``Config.self_collision`` is set."""
+    """Contact between different bodies, with friction: constraints of every local/global iteration
+    (:meth:`targets`, with ``Config.contact_in_solve``) and position passes after the solve (:meth:`apply`); on when
+    a world holds more than one body and ``Config.self_collision`` is set."""
 
     name = "self_contact"
 
@@ -553,13 +554,15 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         """Accuracy knob: cap on the Jacobi passes of the body-body contact per substep (the passes stop earlier, once no
         pair overlaps by more than ``contact_tolerance``; the count is in :meth:`stats`, ``contact_passes``). Until
         2026-12-24 a fixed 2 passes: a 100 MPa block on a 0.1 MPa one at 1 cm spacing sank to 0.65 spacing (radius
-        sum 1); measured in tests/stability/test_peridynamics_hard_cases.py. Where the passes stall above the tolerance
-        (two rubber blocks dropped on each other) they run to the cap: +60 % wall time there (docs/peridynamics.md)."""
+        sum 1); measured in tests/stability/test_peridynamics_hard_cases.py. Without ``contact_in_solve`` the passes
+        stalled above the tolerance in two rubber blocks dropped on each other and ran to the cap (58.3 per substep);
+        with it they run 1.0-1.2 per substep there (docs/peridynamics.md)."""
         contact_in_solve: bool = True
         """Body-body contact as constraints of the local/global iteration (:func:`kernels.body_contact_targets`,
         rebuilt at every iteration), so that the solve pushes the bodies apart against their elasticity and inertia;
         the passes after the solve then only remove what is left. Off: contact only after the solve (before
-        2026-12-24; measured in docs/peridynamics.md)."""
+        2026-12-24): a stiff block kept bouncing on a soft one and a stack sliding on a floor slid 0.92 m instead of
+        0.15 m (Coulomb 0.17); on, a small stack whose passes converged anyway costs ~30 % more (docs/peridynamics.md)."""
         contact_tolerance: float = 0.01
         """Accuracy knob: the body-body contact passes of a substep stop when no pair overlaps by more than this
         fraction of its radius sum."""
