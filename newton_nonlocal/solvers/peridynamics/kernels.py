@@ -670,22 +670,6 @@ def start_iterations(y0: wp.array[wp.vec3], scal: wp.array[float], y_buf: wp.arr
         scal[SC_UPDATE] = 0.0
 
 
-@wp.func
-def pair_correction(dvec: wp.vec3, d: float, rr: float, share: float, rel: wp.vec3, mu: float):
-    """Particle ``i``'s correction for its overlap with ``j`` of another body (``dvec = y_i - y_j``, ``d = |dvec| <
-    rr``, the radius sum; ``share``: its inverse-mass share; ``rel``: the pair's relative motion over the step):
-    ``(pen, n, dt)`` with the normal push ``pen n`` (its share of the overlap) and the tangential one ``dt`` (minus its
-    share of the relative slip, cut to ``mu pen``: Coulomb's cone on the pair's two corrections)."""
-    n = dvec / d
-    pen = (rr - d) * share
-    rt = (rel - wp.dot(rel, n) * n) * share
-    lt = wp.length(rt)
-    dt = wp.vec3(0.0)
-    if lt > 1.0e-12:
-        dt = -wp.min(1.0, mu * pen / lt) * rt
-    return pen, n, dt
-
-
 @wp.kernel
 def self_contact(
     head: wp.array[wp.int32],
@@ -736,14 +720,21 @@ def self_contact(
             if d >= rr or d < 1.0e-12:
                 j = jn
                 continue
+            n = dvec / d
             wp.atomic_max(pen_max, 0, (rr - d) / rr)
-            share = inv_mass[i] / (inv_mass[i] + inv_mass[j])
-            # the passes' cone is ``share`` x narrower than the solve's: measured 2026-12-24, with the full cone the
-            # upper block of a stack sliding on a floor (cg) dragged the lower one along after the solve, where the
-            # floor's friction does not act (0.529 m instead of 0.155; tests/stability, the sliding stack)
-            pen, n, dt = pair_correction(dvec, d, rr, share, (yi - x_n[i]) - (y_in[j] - x_n[j]),
-                                         0.5 * (fric[i] + fric[j]) * share)
-            dsum += pen * n + dt
+            wi = inv_mass[i]
+            wj = inv_mass[j]
+            share = wi / (wi + wj)
+            pen = (rr - d) * share
+            dn = pen * n
+            # friction: relative tangential motion over the step
+            rel = (yi - x_n[i]) - (y_in[j] - x_n[j])
+            rt = rel - wp.dot(rel, n) * n
+            lt = wp.length(rt)
+            mu = 0.5 * (fric[i] + fric[j])
+            if lt > 1.0e-12:
+                dn = dn - wp.min(1.0, mu * pen / lt) * share * rt
+            dsum += dn
             cnt += 1
             j = jn
     if cnt > 0:
@@ -850,12 +841,19 @@ where this kernel set the slot (read by :func:`friction_load_solve`).
             if d >= rr or d < 1.0e-12:
                 j = jn
                 continue
+            nij = dvec / d
             share = inv_mass[i] / (inv_mass[i] + inv_mass[j])
-            pen, nij, dt = pair_correction(dvec, d, rr, share, mi - (y[j] - x_n[j]), 0.5 * (fric[i] + fric[j]))
+            pen = (rr - d) * share
             d_n += pen * nij
             n_max = wp.max(n_max, pen)
-            d_t += dt
-            t_max = wp.max(t_max, wp.length(dt))
+            rel = mi - (y[j] - x_n[j])
+            rt = (rel - wp.dot(rel, nij) * nij) * share
+            lt = wp.length(rt)
+            if lt > 1.0e-12:
+                mu = 0.5 * (fric[i] + fric[j])
+                dt = wp.min(1.0, mu * pen / lt) * rt
+                d_t -= dt
+                t_max = wp.max(t_max, wp.length(dt))
             j = jn
     if coarse != 0 and near != 0:
         body_contact[body[i]] = 1
