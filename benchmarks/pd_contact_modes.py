@@ -28,7 +28,7 @@ import warp as wp
 
 import newton
 import newton_nonlocal as nn
-from newton_nonlocal.scenes import min_gap, stiff_on_soft_stack
+from newton_nonlocal.scenes import min_gap, sliding_stack, stiff_on_soft_stack
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -96,18 +96,8 @@ def case_stack(ins):
 
 
 def case_slide(ins):
-    """The sliding stack of tests/stability/test_peridynamics_hard_cases.py (floor mu 0.3, interface 0.6)."""
-    mats = [nn.ElasticMaterial(youngs_modulus=2e5, poisson_ratio=0.3, density=1000.0, friction=mu, name=f"mu{mu}")
-            for mu in (0.3, 0.9)]
-    bl = newton.ModelBuilder()
-    ra = nn.add_elastic_box(bl, lower=(0, 0, 0), upper=(0.05, 0.05, 0.05), spacing=0.01, material=mats[0],
-                            velocity=(1.0, 0.0, 0.0))
-    rb = nn.add_elastic_box(bl, lower=(0, 0, 0.05), upper=(0.05, 0.05, 0.10), spacing=0.01, material=mats[1],
-                            velocity=(1.0, 0.0, 0.0))
-    bl.add_ground_plane()
-    m = bl.finalize(dev)
-    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(substeps=2, contact_in_solve=ins))
-    ra, rb = np.array(list(ra)), np.array(list(rb))
+    """``scenes.sliding_stack``, the scene of tests/stability/test_peridynamics_hard_cases.py."""
+    m, s, ra, rb = sliding_stack(dev, contact_in_solve=ins)
     x0 = m.particle_q.numpy()
     st, w = run(m, s, 60)
     x = st.particle_q.numpy()

@@ -458,6 +458,27 @@ def stiff_on_soft_stack(spacing: float = 0.02, device="cpu", **config):
     return m, s, np.array(list(ra)), np.array(list(rb))
 
 
+def sliding_stack(device="cpu", **config):
+    """Hard case of body-body friction: two 5 cm blocks (E = 0.2 MPa, 1 cm spacing), one on the other, sliding together
+    at 1 m/s on the ground; the lower one's friction 0.3 (against the ground: 0.3), the upper one's 0.9 (between the
+    blocks: the mean, 0.6). Coulomb: the pair stops after v^2 / (2 * 0.3 g) = 0.170 m. ``config``: fields of
+    ``SolverProjectivePeridynamics.Config`` (``substeps`` defaults to 2). Returns ``(model, solver, lower indices,
+    upper indices)``."""
+    from .solvers.peridynamics.solver_projective_peridynamics import SolverProjectivePeridynamics
+
+    mats = [ElasticMaterial(youngs_modulus=2e5, poisson_ratio=0.3, density=1000.0, friction=mu, name=f"mu{mu}")
+            for mu in (0.3, 0.9)]
+    b = newton.ModelBuilder()
+    ra = add_elastic_box(b, lower=(0, 0, 0), upper=(0.05, 0.05, 0.05), spacing=0.01, material=mats[0],
+                         velocity=(1.0, 0.0, 0.0))
+    rb = add_elastic_box(b, lower=(0, 0, 0.05), upper=(0.05, 0.05, 0.10), spacing=0.01, material=mats[1],
+                         velocity=(1.0, 0.0, 0.0))
+    b.add_ground_plane()
+    m = b.finalize(device)
+    s = SolverProjectivePeridynamics(m, SolverProjectivePeridynamics.Config(**{"substeps": 2, **config}))
+    return m, s, np.array(list(ra)), np.array(list(rb))
+
+
 def cloth_over_sphere(spacing: float = 0.02, device="cpu"):
     """Hard case of thin sheets: a 40 cm cloth (E = 0.1 MPa, 1 mm thick, sampled at ``spacing`` [m]) 16 cm above the
     centre of a 10 cm sphere, the ground at -0.12 m. Returns the finalized model."""

@@ -9,7 +9,7 @@ import warp as wp
 
 import newton
 import newton_nonlocal as nn
-from newton_nonlocal.scenes import cloth_over_sphere, min_gap, stiff_on_soft_stack
+from newton_nonlocal.scenes import cloth_over_sphere, min_gap, sliding_stack, stiff_on_soft_stack
 
 DX = 0.02
 
@@ -349,21 +349,10 @@ def test_sliding_block_stops_at_the_coulomb_distance(solver):
 
 
 def _slide_stack(**cfg) -> tuple[float, float, float]:
-    """Two 5 cm blocks of :func:`_slide`, one on the other, sliding together at 1 m/s on the ground: the lower one's
-    friction 0.3 (against the ground: 0.3), the upper one's 0.9 (between the blocks: the mean, 0.6); 1 s of 1/60 s
-    frames (2 substeps). Returns the travel of the lower and the upper block's centres [m] and the upper block's
-    mean height [m] at the end."""
-    mats = [nn.ElasticMaterial(youngs_modulus=2e5, poisson_ratio=0.3, density=1000.0, friction=mu, name=f"mu{mu}")
-            for mu in (0.3, 0.9)]
-    b = newton.ModelBuilder()
-    ra = nn.add_elastic_box(b, lower=(0, 0, 0), upper=(0.05, 0.05, 0.05), spacing=0.01, material=mats[0],
-                            velocity=(1.0, 0.0, 0.0))
-    rb = nn.add_elastic_box(b, lower=(0, 0, 0.05), upper=(0.05, 0.05, 0.10), spacing=0.01, material=mats[1],
-                            velocity=(1.0, 0.0, 0.0))
-    b.add_ground_plane()
-    m = b.finalize("cpu")
-    s = nn.SolverProjectivePeridynamics(m, nn.SolverProjectivePeridynamics.Config(substeps=2, **cfg))
-    a, bb = np.array(list(ra)), np.array(list(rb))
+    """The sliding stack of ``scenes.sliding_stack`` (floor friction 0.3, between the blocks 0.6), 1 s of 1/60 s
+    frames (2 substeps). Returns the travel of the lower and the upper block's centres [m] and the upper block's mean
+    height [m] at the end."""
+    m, s, a, bb = sliding_stack(**cfg)
     x0 = m.particle_q.numpy()
     x = _run(m, s, 60, 1.0 / 60.0).particle_q.numpy()
     assert s.stats()["nan"] == 0
