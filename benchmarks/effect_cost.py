@@ -1,7 +1,9 @@
 # SPDX-License-Identifier: Apache-2.0
 """What each optional effect of SolverNonlocalSPH costs, and whether costs add up (effects on demand).
 
-The bundled 3D dam break with crates (``examples/scenes/dam_break_crates.usda``: 2,250 particles, two crates) is run five ways, the
+The 3D dam break with two light crates dropped into the flow (2,250 particles; the bundled
+``examples/scenes/dam_break_crates.usda`` until 2026-12-25, written by ``make_scenes.dam_break(crates="falling",
+crate_density=400)`` into a temporary file, so the documented table stays reproducible) is run five ways, the
 optional effects switched by the scene's own inputs and the solver config, never by hidden flags:
 
 - bare: inviscid water, crates as pushed-only bodies (``body_coupling="none"``): forces, pressure, advect;
@@ -35,7 +37,22 @@ import warp as wp
 
 from _common import REPO_ROOT, machine_info, print_table, write_csv, write_json
 
-SCENE = REPO_ROOT / "examples" / "scenes" / "dam_break_crates.usda"
+_SCENE = []
+
+
+def scene_path() -> str:
+    """The falling-crates dam break, written once per process into a temporary directory."""
+    if not _SCENE:
+        import sys
+        import tempfile
+
+        sys.path.insert(0, str(REPO_ROOT / "examples" / "scenes"))
+        import make_scenes
+
+        path = str(Path(tempfile.mkdtemp(prefix="effect_cost_")) / "falling_crates.usda")
+        make_scenes.dam_break(path, crates="falling", crate_density=400.0)
+        _SCENE.append(path)
+    return _SCENE[0]
 
 
 def run(variant: str, frames: int, device: str) -> dict:
@@ -45,7 +62,7 @@ def run(variant: str, frames: int, device: str) -> dict:
 
     coupling = "explicit" if variant in ("+body_reaction", "both") else "none"
     redistribution = 0.3 if variant == "+redistribution" else 0.0
-    stage = Usd.Stage.Open(str(SCENE))
+    stage = Usd.Stage.Open(scene_path())
     cfg = {"body_coupling": coupling, "redistribution": redistribution}
     if variant in ("bare", "+body_reaction", "+redistribution", "+surface_tension", "+capillary_waves",
                    "+mixing"):  # inviscid water (in memory only): the viscosity effect is not built

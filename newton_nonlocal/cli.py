@@ -21,13 +21,50 @@ DEFAULT_SCENE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__f
                              "dam_break.usda")
 
 
-def _preview(path, q, title):
+def _body_points(model, body_q, n: int = 200):
+    """Surface samples [m] (K, 3) of the dynamic bodies' spheres, capsules and boxes at poses ``body_q`` (the
+    preview's outline of rigid bodies and robots; other shape types are left out)."""
+    import numpy as np
+    from newton import GeoType
+
+    from .core.kernels import quat_to_matrix_np
+
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    out = []
+    sb, st, sx, ss = (model.shape_body.numpy(), model.shape_type.numpy(), model.shape_transform.numpy(),
+                      model.shape_scale.numpy())
+    for s in range(model.shape_count):
+        b = int(sb[s])
+        if b < 0:
+            continue
+        r, h = float(ss[s][0]), float(ss[s][1])
+        if st[s] == GeoType.SPHERE:
+            p = r * u
+        elif st[s] == GeoType.CAPSULE:
+            th, z = 2.0 * np.pi * rng.random(n), h * (2.0 * rng.random(n) - 1.0)
+            p = np.concatenate([r * u + np.outer(np.sign(u[:, 2]) * h, (0.0, 0.0, 1.0)),  # caps, then the side
+                                np.stack([r * np.cos(th), r * np.sin(th), z], axis=1)])
+        elif st[s] == GeoType.BOX:
+            p = u / np.abs(u).max(axis=1, keepdims=True) * ss[s][:3]
+        else:
+            continue
+        p = p @ quat_to_matrix_np(sx[s][3:]).T + sx[s][:3]
+        out.append(p @ quat_to_matrix_np(body_q[b][3:]).T + body_q[b][:3])
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def _preview(path, q, title, bodies=None):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    if bodies is not None and len(bodies):
+        ax[0].scatter(bodies[:, 0], bodies[:, 2], s=1, c="0.45")
+        ax[1].scatter(bodies[:, 0], bodies[:, 1], s=1, c="0.45")
     ax[0].scatter(q[:, 0], q[:, 2], s=1, c=q[:, 1], cmap="Blues")
     ax[0].set_xlabel("x [m]"), ax[0].set_ylabel("z [m]"), ax[0].set_aspect("equal"), ax[0].set_title("side")
     ax[1].scatter(q[:, 0], q[:, 1], s=1, c=q[:, 2], cmap="Blues")
@@ -163,7 +200,8 @@ def run(argv=None, *, prog="newton-nonlocal run") -> int:
                    "frames": log, "wall_s": wall}, fh, indent=1, default=float)
     if a.preview:
         q = runner.state.particle_q.numpy()
-        _preview(a.preview, q, f"{os.path.basename(a.scene)}, t = {runner.time:.2f} s")
+        bodies = _body_points(runner.model, runner.state.body_q.numpy()) if runner.model.body_count else None
+        _preview(a.preview, q, f"{os.path.basename(a.scene)}, t = {runner.time:.2f} s", bodies)
     print(f"wrote {exporter.path} ({exporter.frames_written} time samples, {exporter.saves} saves), {log_path}"
           + (f", {a.preview}" if a.preview else "") + f"; {runner.frame} frames in {wall:.1f} s", flush=True)
     return status

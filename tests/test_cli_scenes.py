@@ -23,7 +23,8 @@ BUNDLED = sorted(f for f in os.listdir(SCENES) if f.endswith(".usda"))
 
 
 def test_bundled_scenes_are_there():
-    assert {"dam_break.usda", "dam_break_crates.usda", "elastic_bunny.usda", "cloth_and_rod.usda"} <= set(BUNDLED)
+    assert {"dam_break.usda", "dam_break_crates.usda", "elastic_bunny.usda", "cloth_and_rod.usda", "water_on_cloth.usda",
+            "robot_in_sand.usda"} <= set(BUNDLED)
 
 
 @pytest.mark.parametrize("name", BUNDLED)
@@ -55,13 +56,19 @@ def test_run_each_bundled_scene_tiny(name, tmp_path, capsys):
     if name == "drop_into_pool.usda":  # capillary waves: the wave heights are exported per particle and frame
         pv = UsdGeom.PrimvarsAPI(UsdGeom.Points(st.GetPrimAtPath("/World/Pool_particles")))
         assert pv.GetPrimvar("nonlocal:wave").GetAttr().GetTimeSamples() == [0.0, 1.0, 2.0]
+    if name == "water_on_cloth.usda":  # the cloth is exported on its own Mesh prim, the water as Points
+        pts = UsdGeom.Mesh(st.GetPrimAtPath("/World/Cloth")).GetPointsAttr()
+        assert pts.GetTimeSamples() == [0.0, 1.0, 2.0] and len(pts.Get(2.0)) == 31 * 31
+    if name == "robot_in_sand.usda":  # the robot's links are written back on the asset's prim paths
+        op = UsdGeom.Xformable(st.GetPrimAtPath("/World/Ant/front_left_foot")).GetOrderedXformOps()[0]
+        assert op.GetAttr().GetTimeSamples() == [0.0, 1.0, 2.0]
     if name.startswith("dam_break"):
         surf = UsdGeom.Mesh(st.GetPrimAtPath("/World/WaterColumn_surface"))
         assert len(surf.GetFaceVertexIndicesAttr().Get(2.0)) > 0
-    if name == "dam_break_crates.usda":  # the crates fall before the surge reaches them
-        z0 = UsdGeom.Xformable(st.GetPrimAtPath("/World/Crate0")).ComputeLocalToWorldTransform(0).ExtractTranslation()
-        z2 = UsdGeom.Xformable(st.GetPrimAtPath("/World/Crate0")).ComputeLocalToWorldTransform(2).ExtractTranslation()
-        assert z2[2] < z0[2]
+    if name == "dam_break_crates.usda":  # the crates rest on the floor (exported poses), the surge is still far
+        for t in (0, 2):
+            z = UsdGeom.Xformable(st.GetPrimAtPath("/World/Crate0")).ComputeLocalToWorldTransform(t).ExtractTranslation()
+            assert abs(z[2] - 0.06) < 0.01, (t, z)
 
 
 def test_run_reports_a_bad_scene_without_traceback(tmp_path, capsys):
@@ -107,50 +114,66 @@ def test_export_killed_mid_run_reopens_with_the_frames_written(tmp_path):
         assert np.all(np.isfinite(np.array(attr.Get(float(t)))))
 
 
-_CRATES = {}
+def _crate_run(path: str, frames: int) -> dict:
+    """A dam break with two dynamic crates through the player: crate x at the start and after 25 frames, the
+    fastest particle, whether any is NaN, and the share of the water inside the tank at the end."""
+    from newton_nonlocal.usd import SceneRunner, import_usd
+
+    runner = SceneRunner(import_usd(path), "cpu")
+    assert "body_reaction" in runner.effects["sph"]
+    out = {"x0": runner.state.body_q.numpy()[:, 0].copy(), "vmax": 0.0, "nan": 0}
+    for f in range(frames):
+        runner.step()
+        out["vmax"] = max(out["vmax"], float(np.max(np.linalg.norm(runner.state.particle_qd.numpy(), axis=1))))
+        out["nan"] = max(out["nan"], runner.nan_particles())
+        if f == 24:
+            out["x25"] = runner.state.body_q.numpy()[:, 0].copy()
+    q = runner.state.particle_q.numpy()
+    out["inside"] = float(np.mean((q[:, 0] > -0.01) & (q[:, 0] < 1.61) & (q[:, 1] > -0.01) & (q[:, 1] < 0.61)
+                                  & (q[:, 2] > -0.01)))
+    out["x_end"] = runner.state.body_q.numpy()[:, 0].copy()
+    return out
 
 
-def _crate_run():
-    """``dam_break_crates.usda`` for 40 frames through the player: crate x before and after 25 frames, and the
-    fastest particle over the 40 frames."""
-    if not _CRATES:
-        from newton_nonlocal.usd import SceneRunner, import_usd
-
-        scene = import_usd(os.path.join(SCENES, "dam_break_crates.usda"))
-        runner = SceneRunner(scene, "cpu")
-        assert "body_reaction" in runner.effects["sph"]
-        x0 = runner.state.body_q.numpy()[:, 0].copy()
-        vmax = 0.0
-        for f in range(40):
-            runner.step()
-            vmax = max(vmax, float(np.max(np.linalg.norm(runner.state.particle_qd.numpy(), axis=1))))
-            if f == 24:
-                _CRATES.update(x1=runner.state.body_q.numpy()[:, 0].copy())
-        _CRATES.update(x0=x0, vmax=vmax)
-    return _CRATES
+FRONT_BOUND = 2.0 * 2.0 * np.sqrt(9.81 * 0.6)  # twice the front speed scale 2 sqrt(g H) of the 0.6 m column [m/s]
 
 
-def test_dam_break_water_pushes_the_crates():
-    """Two-way coupling through the player: the crates of ``dam_break_crates.usda`` are pushed toward the far wall
-    once the surge reaches them (x = 1.3 m at ~0.5 s). Measured at the scene's spacing (4 cm): crates at x = 1.45 /
-    1.53 m after 25 frames. Their path is chaotic: changing only the order of the neighbour sums (a new neighbour
-    grid) moved them from 1.54 / 1.55 to 1.45 / 1.53 m, so the bound is 0.1 m of push, not a position."""
-    r = _crate_run()
-    assert np.all(r["x1"] > r["x0"] + 0.1), f"crates at {r['x1']} (from {r['x0']})"
-    assert np.all(r["x1"] < 1.6)  # the far wall's inner face
+def test_dam_break_pushes_the_resting_crates_and_stays_bounded():
+    """``dam_break_crates.usda`` as bundled, its 60 frames at 30 fps through the player: two boxes of 1200 kg/m^3
+    resting on the floor at x = 1.3 m are pushed toward the far wall by the surge (it reaches them at ~0.4 s), with
+    no NaN, no particle faster than twice the front speed scale (9.7 m/s) and the water inside the tank.
+    Measured 2026-12-25 (CPU): crates at x = 1.43 / 1.47 m after 25 frames and 1.465 / 1.530 m after 60 (the far
+    wall's inner face is at 1.6 m, minus their half sizes 0.06 / 0.05 m); fastest particle 5.8 m/s. With 400 kg/m^3
+    boxes at the same place the surge floats them into the far wall and the fluid squeezed between box and wall
+    reached 11.0 m/s at frame 19 (no blow-up over 60 frames)."""
+    r = _crate_run(os.path.join(SCENES, "dam_break_crates.usda"), 60)
+    assert r["nan"] == 0
+    assert np.all(r["x25"] > r["x0"] + 0.1), f"crates at {r['x25']} (from {r['x0']})"
+    assert np.all(r["x_end"] < 1.6 - 0.05 + 1e-3), r["x_end"]  # not through the far wall
+    assert r["vmax"] < FRONT_BOUND, r["vmax"]
+    assert r["inside"] >= 0.99, r["inside"]
 
 
-@pytest.mark.xfail(strict=True, reason="explicit coupling of the light crates is unstable: fastest particle 19.6 m/s "
-                                       "by frame 35, 62 m/s by 40 with body_motion='advance' (with 'hold': 21 m/s "
-                                       "at frame 33, 1.5e7 m/s at 34; docs/sph.md, issue 6)")
-def test_dam_break_with_crates_stays_bounded():
-    """No particle faster than twice the front speed scale 2 sqrt(g H) = 4.9 m/s over 40 frames. KNOWN FAILURE:
-    with the explicit (lagged) coupling the crates spin at up to ~50 rad/s; the fastest particle is at 6.2 m/s by
-    frame 18 and blows up at frame 33-34 (21 m/s, then 1.5e7 m/s). Where it blows up is chaotic: at frame 23-24
-    before the float32 fix of the velocity update changed its rounding, later with the old HashGrid summation
-    order; crates of 2500 kg/m^3 were thrown 14 m with particles at 1,376 m/s: fluid squeezed between a falling
-    crate and the floor pushes back one frame late."""
-    assert _crate_run()["vmax"] < 2.0 * 2.0 * np.sqrt(9.81 * 0.6)
+@pytest.mark.xfail(strict=True, reason="explicit coupling of light crates dropped into the flow is unstable: fastest "
+                                       "particle 19.6 m/s by frame 35, 62 m/s by 40 with body_motion='advance' (with "
+                                       "'hold': 21 m/s at frame 33, 1.5e7 m/s at 34; docs/sph.md, issue 6)")
+def test_dam_break_with_falling_light_crates_stays_bounded(tmp_path):
+    """The bundled crates scene before 2026-12-25: boxes of 400 kg/m^3 dropped from 0.45 / 0.65 m into the flow
+    (``make_scenes.dam_break(crates="falling", crate_density=400)``), 40 frames. No particle faster than 9.7 m/s.
+    KNOWN FAILURE: with the explicit (lagged) coupling the crates spin at up to ~50 rad/s; the fastest particle is
+    at 6.2 m/s by frame 18 and blows up at frame 33-34 (21 m/s, then 1.5e7 m/s). Where it blows up is chaotic: at
+    frame 23-24 before the float32 fix of the velocity update changed its rounding, later with the old HashGrid
+    summation order; crates of 2500 kg/m^3 were thrown 14 m with particles at 1,376 m/s: fluid squeezed between a
+    falling crate and the floor pushes back one frame late. Coupling at 120 Hz instead of 30 (fps 120, measured
+    once) stayed below 9.1 m/s for 40 frames; at 240 Hz a particle reached 25 m/s: not a fix."""
+    sys.path.insert(0, SCENES)
+    try:
+        import make_scenes
+    finally:
+        sys.path.remove(SCENES)
+    path = str(tmp_path / "falling_crates.usda")
+    make_scenes.dam_break(path, crates="falling", crate_density=400.0)
+    assert _crate_run(path, 40)["vmax"] < FRONT_BOUND
 
 
 @pytest.mark.parametrize("cg_slots", ["sequential", "2048 partial sums"])
@@ -180,5 +203,64 @@ def test_default_scene_runs_its_60_frames_bounded(cg_slots, monkeypatch):
         vmax = max(vmax, float(np.max(np.linalg.norm(runner.state.particle_qd.numpy(), axis=1))))
     q = runner.state.particle_q.numpy()
     inside = (q[:, 0] > -0.01) & (q[:, 0] < 1.61) & (q[:, 1] > -0.01) & (q[:, 1] < 0.61) & (q[:, 2] > -0.01)
-    assert vmax < 2.0 * 2.0 * np.sqrt(9.81 * 0.6), vmax
+    assert vmax < FRONT_BOUND, vmax
     assert inside.mean() >= 0.99, inside.mean()
+
+
+def _lowest_collider_point(model, body_q: np.ndarray) -> float:
+    """Lowest point [m] of the dynamic bodies' particle-colliding spheres and capsules (Newton capsules lie along
+    their local z, ``scale = (radius, half height)``)."""
+    import warp as wp
+    from newton import GeoType, ShapeFlags
+
+    low = np.inf
+    for s in range(model.shape_count):
+        b = int(model.shape_body.numpy()[s])
+        if b < 0 or not (int(model.shape_flags.numpy()[s]) & int(ShapeFlags.COLLIDE_PARTICLES)):
+            continue
+        tb, ts = wp.transform(*body_q[b]), wp.transform(*model.shape_transform.numpy()[s])
+        x = wp.transform_multiply(tb, ts)
+        c, q = np.array(wp.transform_get_translation(x)), wp.transform_get_rotation(x)
+        r, h = model.shape_scale.numpy()[s][:2]
+        half = abs(float(wp.quat_rotate(q, wp.vec3(0.0, 0.0, 1.0))[2])) * h if model.shape_type.numpy()[s] == GeoType.CAPSULE else 0.0
+        low = min(low, c[2] - half - r)
+    return float(low)
+
+
+def test_robot_in_sand_is_carried_by_the_sand():
+    """``robot_in_sand.usda`` (Newton's ant, 45.5 kg, Featherstone, on a 16 cm Drucker-Prager sand bed) at twice the
+    authored spacing (8 cm, 2 layers) for 0.6 s: the robot drops ~0.1 m, lands at ~2 m/s and comes to rest standing
+    on the sand.
+
+    - Only the sand holds it: the rigid model has its own ground at z = 0, so a foot through the bed would be held
+      there. Over frames 48-144 the sand's impulse on the robot (its ``collect_body_wrenches`` times dt), gravity's
+      and the robot's momentum change balance to 1 % of m g T (measured 3e-5: no other force acts).
+    - It comes to rest: over the last 0.2 s the mean push is m g within 5 % (measured 1.015; single frames range
+      0.6-2.0 m g, the lagged contact chatters).
+    - The feet stay on the bed (lowest point measured 0.149 m, ~1 cm into the top surface at 0.16 m), no NaN, no
+      grain faster than the landing (measured 1.6 m/s)."""
+    import warp as wp
+
+    from newton_nonlocal.usd import SceneRunner, import_usd
+
+    runner = SceneRunner(import_usd(os.path.join(SCENES, "robot_in_sand.usda"), spacing_scale=2.0), "cpu")
+    rm = runner.rigid_model
+    m = rm.body_mass.numpy()
+    weight, dt = float(m.sum()) * 9.81, runner.dt
+    wrench = wp.zeros(rm.body_count, dtype=wp.spatial_vector, device="cpu")
+    push, pz, vmax = [], [], 0.0
+    for f in range(144):
+        runner.step()
+        assert runner.nan_particles() == 0, f"NaN at frame {f}"
+        vmax = max(vmax, float(np.max(np.linalg.norm(runner.state.particle_qd.numpy(), axis=1))))
+        wrench.zero_()
+        runner.solvers["pd"].collect_body_wrenches(wrench)  # what this frame's rigid step applied
+        push.append(float(wrench.numpy()[:, 2].sum()))
+        pz.append(float((m * runner.state.body_qd.numpy()[:, 2]).sum()))
+    push = np.array(push)
+    T = 96 * dt
+    residual = (push[48:144].sum() * dt - weight * T - (pz[143] - pz[47])) / (weight * T)
+    assert abs(residual) < 0.01, residual
+    assert abs(push[96:].mean() / weight - 1.0) < 0.05, push[96:].mean() / weight
+    assert _lowest_collider_point(rm, runner.state.body_q.numpy()) > 0.1
+    assert vmax < 3.0, vmax

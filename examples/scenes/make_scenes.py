@@ -5,11 +5,17 @@ Each scene is plain USD authored with pxr and newton-nonlocal's schema helpers
 (:mod:`newton_nonlocal.usd.authoring`); open the ``.usda`` files to see the attributes.
 
 - ``dam_break.usda`` (the README's default scene): a water column in a tank with a fixed obstacle.
-- ``dam_break_crates.usda``: the same with two light dynamic crates (400 kg/m^3) that fall into the flow and are
-  pushed by it (two-way coupling, experimental: the explicit coupling of light bodies is not stable, docs/sph.md).
+- ``dam_break_crates.usda``: the same with two dynamic boxes (1200 kg/m^3) on the floor in the surge's path, which
+  pushes them toward the far wall (two-way coupling, explicit). Light boxes dropped into the flow are not stable
+  with the explicit coupling (``dam_break(crates="falling", crate_density=400)``, docs/sph.md).
 - ``elastic_bunny.usda``: Newton's bundled Stanford bunny (``assets/bunny.usdc``, copied from the newton wheel's
   ``examples/assets/bunny.usd``, scaled to 0.3 m and turned Z-up) filled with rubber, dropped on a ramp.
 - ``cloth_and_rod.usda``: a cloth Mesh pinned at two corners and a hanging rod (BasisCurves) beside a sphere.
+- ``drop_into_pool.usda``: a water drop falls into a pool (surface tension, capillary waves).
+- ``water_on_cloth.usda``: a water column falls onto a peridynamic cloth pinned along its edges (the fluid pushes
+  the cloth's particles, the cloth sags and holds the water).
+- ``robot_in_sand.usda``: Newton's ant (``assets/ant.usda``, copied from the newton wheel's ``examples/assets``)
+  dropped onto a bed of Drucker-Prager sand in a box, Featherstone for the robot.
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from pxr import Gf, Usd, UsdGeom, UsdPhysics, Vt
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, Vt
 
 from newton_nonlocal.usd.authoring import apply_particle_body, define_particle_material, define_physics_scene
 
@@ -25,7 +31,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def _stage(name: str):
-    path = os.path.join(HERE, name)
+    path = name if os.path.isabs(name) else os.path.join(HERE, name)
     if os.path.exists(path):
         os.remove(path)
     st = Usd.Stage.CreateNew(path)
@@ -55,7 +61,12 @@ def _ground(st):
     UsdPhysics.CollisionAPI.Apply(g.GetPrim())
 
 
-def dam_break(name: str = "dam_break.usda", crates: bool = False):
+def dam_break(name: str = "dam_break.usda", crates: str | None = None, crate_density: float = 1200.0):
+    """The README's dam break; ``crates = "resting"``: two dynamic boxes of ``crate_density`` [kg/m^3] on the floor
+    in the surge's path; ``"falling"``: the same boxes dropped into the flow from 0.4-0.6 m (with light boxes, 400
+    kg/m^3, the explicit coupling blows up: the strict xfail of tests/test_cli_scenes.py)."""
+    if crates not in (None, "resting", "falling"):
+        raise ValueError(f"crates must be None, 'resting' or 'falling', got {crates!r}")
     st = _stage(name)
     define_physics_scene(st, fps=30.0, frames=60, rigidSolver="xpbd")
     water = define_particle_material(st, "/World/Looks/Water", "fluid", density=1000.0, viscosity=1.0e-3)
@@ -75,8 +86,9 @@ def dam_break(name: str = "dam_break.usda", crates: bool = False):
     _collider_box(st, "/World/Tank/WallY1", (0.8, 0.6 + t, 0.8), (0.8 + 2 * t, t, 0.8))
     _collider_box(st, "/World/Obstacle", (1.0, 0.3, 0.1), (0.06, 0.1, 0.1))
     if crates:
-        _collider_box(st, "/World/Crate0", (1.3, 0.2, 0.45), (0.06, 0.06, 0.06), rigid=True, density=400.0)
-        _collider_box(st, "/World/Crate1", (1.3, 0.42, 0.65), (0.05, 0.05, 0.05), rigid=True, density=400.0)
+        z0, z1 = (0.06, 0.05) if crates == "resting" else (0.45, 0.65)
+        _collider_box(st, "/World/Crate0", (1.3, 0.2, z0), (0.06, 0.06, 0.06), rigid=True, density=crate_density)
+        _collider_box(st, "/World/Crate1", (1.3, 0.42, z1), (0.05, 0.05, 0.05), rigid=True, density=crate_density)
     st.GetRootLayer().Save()
 
 
@@ -183,10 +195,88 @@ def drop_into_pool():
     st.GetRootLayer().Save()
 
 
+def water_on_cloth(name: str = "water_on_cloth.usda", size: float = 0.3, modulus: float = 2.0e5):
+    """``examples/example_water_on_cloth.py`` in USD with a wider, softer cloth that holds the water: a
+    6 x 6 x 8 cm water column 1 cm above a ``size`` = 30 cm cloth (1 mm, E = ``modulus`` = 0.2 MPa, edges pinned)
+    0.1 m above the ground. Measured (60 frames, CPU): the cloth sags 6.5 cm and holds 276 of the 288 fluid
+    particles; with the example's 20 cm, 1 MPa cloth (2 cm sag) most of the water runs over the edges."""
+    st = _stage(name)
+    define_physics_scene(st, fps=60.0, frames=60)
+    water = define_particle_material(st, "/World/Looks/Water", "fluid", density=1000.0, viscosity=1.0e-3)
+    cloth = define_particle_material(st, "/World/Looks/Cloth", "cloth", youngsModulus=modulus, poissonsRatio=0.2,
+                                     density=1000.0, damping=0.01)
+    dx, zc = 0.01, 0.1
+    n = int(round(size / dx)) + 1
+    xs = np.linspace(0.0, size, n)
+    pts = np.array([[x, y, zc] for x in xs for y in xs])
+    quads = [(i * n + j, (i + 1) * n + j, (i + 1) * n + j + 1, i * n + j + 1) for i in range(n - 1) for j in range(n - 1)]
+    m = UsdGeom.Mesh.Define(st, "/World/Cloth")
+    m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    m.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
+    m.CreateFaceVertexIndicesAttr(Vt.IntArray([k for q in quads for k in q]))
+    m.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    m.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(0.85, 0.75, 0.3)]))
+    edge = [i * n + j for i in range(n) for j in range(n) if i in (0, n - 1) or j in (0, n - 1)]
+    apply_particle_body(m.GetPrim(), cloth, thickness=1.0e-3, pinnedIndices=Vt.IntArray(edge))
+    cx, cy, cz = 0.06, 0.06, 0.08
+    col = UsdGeom.Cube.Define(st, "/World/WaterColumn")
+    col.CreateSizeAttr(1.0)
+    UsdGeom.XformCommonAPI(col).SetTranslate(Gf.Vec3d(0.5 * size, 0.5 * size, zc + dx + 0.5 * cz))
+    UsdGeom.XformCommonAPI(col).SetScale(Gf.Vec3f(cx, cy, cz))
+    col.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(0.2, 0.4, 0.9)]))
+    apply_particle_body(col.GetPrim(), water, spacing=dx)
+    _ground(st)
+    st.GetRootLayer().Save()
+
+
+def robot_in_sand(density: float = 250.0, stiffness: float = 5.0, damping: float = 0.5, rigid: str = "featherstone",
+                  fps: float = 240.0, spacing: float = 0.04, drop: float = 0.02):
+    """Newton's ant (``assets/ant.usda``, copied from the newton wheel's ``examples/assets``; 9 bodies, 8 driven
+    revolute joints) dropped onto a 16 cm bed of Drucker-Prager sand (phi = 30 deg, no cohesion) in a box.
+
+    The asset's links have a density of 1 kg/m^3 and drives of 0.04 N m/deg; this layer overrides them (``over``
+    prims, the asset itself is unchanged) with ``density`` [kg/m^3] and drive ``stiffness`` / ``damping`` per
+    degree so that the robot weighs ~45 kg and holds its pose."""
+    st = _stage("robot_in_sand.usda")
+    define_physics_scene(st, fps=fps, frames=int(fps), rigidSolver=rigid, rigidSubsteps=4,
+                         **{"pd:solver": "cg", "pd:iterations": 10})
+    sand = define_particle_material(st, "/World/Looks/Sand", "plastic", youngsModulus=3.5e5, poissonsRatio=0.3,
+                                    density=1600.0, frictionAngle=30.0, cohesion=0.0, friction=0.6)
+    L, depth, t = 1.6, 0.16, 0.05
+    bed = UsdGeom.Cube.Define(st, "/World/SandBed")
+    bed.CreateSizeAttr(1.0)
+    UsdGeom.XformCommonAPI(bed).SetTranslate(Gf.Vec3d(0.0, 0.0, 0.5 * depth))
+    UsdGeom.XformCommonAPI(bed).SetScale(Gf.Vec3f(L, L, depth))
+    bed.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(0.85, 0.7, 0.45)]))
+    apply_particle_body(bed.GetPrim(), sand, spacing=spacing)
+    _ground(st)
+    UsdGeom.Scope.Define(st, "/World/Box")
+    h = 0.15
+    _collider_box(st, "/World/Box/WallX0", (-0.5 * L - t, 0.0, h), (t, 0.5 * L + 2 * t, h))
+    _collider_box(st, "/World/Box/WallX1", (0.5 * L + t, 0.0, h), (t, 0.5 * L + 2 * t, h))
+    _collider_box(st, "/World/Box/WallY0", (0.0, -0.5 * L - t, h), (0.5 * L, t, h))
+    _collider_box(st, "/World/Box/WallY1", (0.0, 0.5 * L + t, h), (0.5 * L, t, h))
+    ant = st.DefinePrim("/World/Ant", "Xform")
+    ant.GetReferences().AddReference("./assets/ant.usda", "/ant")
+    UsdGeom.XformCommonAPI(ant).SetTranslate(Gf.Vec3d(0.0, 0.0, depth + drop + 0.6))
+    ref = Usd.Stage.Open(os.path.join(HERE, "assets", "ant.usda"))
+    for p in ref.GetPrimAtPath("/ant").GetAllChildren():
+        if p.HasAPI(UsdPhysics.RigidBodyAPI):
+            st.OverridePrim(f"/World/Ant/{p.GetName()}").CreateAttribute(
+                "physics:density", Sdf.ValueTypeNames.Float).Set(float(density))
+    for p in ref.GetPrimAtPath("/ant/joints").GetAllChildren():
+        o = st.OverridePrim(f"/World/Ant/joints/{p.GetName()}")
+        o.CreateAttribute("drive:angular:physics:stiffness", Sdf.ValueTypeNames.Float).Set(float(stiffness))
+        o.CreateAttribute("drive:angular:physics:damping", Sdf.ValueTypeNames.Float).Set(float(damping))
+    st.GetRootLayer().Save()
+
+
 if __name__ == "__main__":
     dam_break()
-    dam_break("dam_break_crates.usda", crates=True)
+    dam_break("dam_break_crates.usda", crates="resting")
     elastic_bunny()
     cloth_and_rod()
     drop_into_pool()
+    water_on_cloth()
+    robot_in_sand()
     print("wrote", ", ".join(sorted(f for f in os.listdir(HERE) if f.endswith(".usda"))))
