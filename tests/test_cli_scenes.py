@@ -264,3 +264,28 @@ def test_robot_in_sand_is_carried_by_the_sand():
     assert abs(push[96:].mean() / weight - 1.0) < 0.05, push[96:].mean() / weight
     assert _lowest_collider_point(rm, runner.state.body_q.numpy()) > 0.1
     assert vmax < 3.0, vmax
+
+
+def test_replicated_robot_in_sand_worlds_match_one_world():
+    """Issue 6's replicated worlds through the player: ``SceneRunner(scene, worlds=2)`` holds two copies of
+    ``robot_in_sand.usda`` (twice the spacing) in the *same* place, each in its own world; after 72 frames (the ant
+    has landed at ~frame 30 and pressed the sand by ~8 mm) each world's sand and robot equal the one-world run (measured: 6e-8 m for particles,
+    0 for bodies; copies that interacted would collide and blow up)."""
+    from newton_nonlocal.usd import SceneRunner, import_usd
+
+    out = {}
+    for worlds in (1, 2):
+        r = SceneRunner(import_usd(os.path.join(SCENES, "robot_in_sand.usda"), spacing_scale=2.0), "cpu", worlds=worlds)
+        for _ in range(72):
+            r.step()
+        out[worlds] = (r.state.particle_q.numpy(), r.state.body_q.numpy(), r.model.world_count,
+                       r.model.particle_q.numpy())
+    (q1, b1, _, x1), (q2, b2, nw, _) = out[1], out[2]
+    n, nb = len(q1), len(b1)
+    assert nw == 2 and len(q2) == 2 * n and len(b2) == 2 * nb
+    assert np.abs(q1 - x1).max() > 1e-3  # landed: the feet have pushed the sand
+    for w in range(2):
+        np.testing.assert_allclose(q2[w * n:(w + 1) * n], q1, atol=1e-5)
+        np.testing.assert_allclose(b2[w * nb:(w + 1) * nb], b1, atol=1e-5)
+    with pytest.raises(ValueError, match="worlds"):
+        SceneRunner(import_usd(os.path.join(SCENES, "robot_in_sand.usda"), spacing_scale=2.0), "cpu", worlds=0)

@@ -10,121 +10,168 @@ the GPU (measured on an H200, 2026-12-24, 986 k unknowns: the update kernel with
 ``benchmarks/sph_profile.py``). The tiled reductions of :mod:`warp.optim.linear` cost ~0.5 ms per call on the
 CPU backend, three quarters of a substep there. Used by every solver of the package (one place for the linear
 solver).
+
+With ``groups`` (the unknowns' Newton worlds) the system is block diagonal and each block runs its own CG in
+lockstep: its own dot products, step lengths and stop test, frozen once it has converged. A world's result then
+does not depend on what the other worlds hold (one global CG would mix every world's residual into every step
+length).
 """
 
 from __future__ import annotations
 
 import warp as wp
 
-__all__ = ["PCG"]
+__all__ = ["PCG", "world_groups"]
 
-# scalars: 0 rz, 1 pAp, 2 rr (new), 3 rz (new), 4 beta, 5 iterations, 6 atol^2, 7 b.b
+# scalars of group g at scal[g * 8 + q]: 0 rz, 1 pAp, 2 rr (new), 3 rz (new), 4 beta, 5 iterations, 6 atol^2,
+# 7 b.b; one more slot after the groups' (index ngroups * 8) holds the iterations of the slowest group
 _RZ, _PAP, _RR, _RZN, _BETA, _IT, _ATOL2, _BB = 0, 1, 2, 3, 4, 5, 6, 7
+_NS = wp.constant(8)
 _FOLD_THREADS = wp.constant(64)
 
 
-# partial sums: parts[q * slots + (i & (slots - 1))] for the scalars q = _RZ, _PAP, _RR, _RZN, _BB
+# partial sums: parts[(g * 8 + q) * slots + (i & (slots - 1))] for the scalars q = _RZ, _PAP, _RR, _RZN, _BB
 
 
 @wp.func
-def _slot(q: int, i: int, slots: int) -> int:
-    return q * slots + (i & (slots - 1))
+def _group(groups: wp.array[wp.int32], i: int, ngroups: int) -> int:
+    g = int(0)
+    if ngroups > 1:
+        g = int(groups[i])
+    return g
+
+
+@wp.func
+def _slot(q: int, g: int, i: int, slots: int) -> int:
+    return (g * _NS + q) * slots + (i & (slots - 1))
 
 
 @wp.kernel
 def _pcg_fold(parts: wp.array[float], slots: int, threads: int, q0: int, q1: int, scal: wp.array[float]):
-    """Add the partial sums of scalars ``q0`` and ``q1`` (``q1 < 0``: only ``q0``) into ``scal`` and clear them;
-    thread ``t`` of ``threads`` folds slots ``t, t + threads, ...``."""
-    t = wp.tid()
+    """Add the partial sums of scalars ``q0`` and ``q1`` (``q1 < 0``: only ``q0``) of group ``g`` into ``scal`` and
+    clear them; thread ``t`` of ``threads`` folds slots ``t, t + threads, ...``."""
+    g, t = wp.tid()
     stride = slots // threads
     a = float(0.0)
     b = float(0.0)
     for k in range(stride):
         j = t + k * threads
-        a += parts[q0 * slots + j]
-        parts[q0 * slots + j] = 0.0
+        a += parts[(g * _NS + q0) * slots + j]
+        parts[(g * _NS + q0) * slots + j] = 0.0
         if q1 >= 0:
-            b += parts[q1 * slots + j]
-            parts[q1 * slots + j] = 0.0
-    wp.atomic_add(scal, q0, a)
+            b += parts[(g * _NS + q1) * slots + j]
+            parts[(g * _NS + q1) * slots + j] = 0.0
+    wp.atomic_add(scal, g * _NS + q0, a)
     if q1 >= 0:
-        wp.atomic_add(scal, q1, b)
+        wp.atomic_add(scal, g * _NS + q1, b)
 
 
 @wp.kernel
-def _pcg_bnorm(b: wp.array[float], slots: int, parts: wp.array[float]):
+def _pcg_bnorm(b: wp.array[float], groups: wp.array[wp.int32], ngroups: int, slots: int, parts: wp.array[float]):
     i = wp.tid()
-    wp.atomic_add(parts, _slot(_BB, i, slots), b[i] * b[i])
+    wp.atomic_add(parts, _slot(_BB, _group(groups, i, ngroups), i, slots), b[i] * b[i])
 
 
 @wp.kernel
-def _pcg_init(r: wp.array[float], dinv: wp.array[float], slots: int, z: wp.array[float], p: wp.array[float],
-              parts: wp.array[float]):
+def _pcg_init(r: wp.array[float], dinv: wp.array[float], groups: wp.array[wp.int32], ngroups: int, slots: int,
+              z: wp.array[float], p: wp.array[float], parts: wp.array[float]):
     i = wp.tid()
+    g = _group(groups, i, ngroups)
     zi = dinv[i] * r[i]
     z[i] = zi
     p[i] = zi
-    wp.atomic_add(parts, _slot(_RZ, i, slots), r[i] * zi)
-    wp.atomic_add(parts, _slot(_RR, i, slots), r[i] * r[i])
+    wp.atomic_add(parts, _slot(_RZ, g, i, slots), r[i] * zi)
+    wp.atomic_add(parts, _slot(_RR, g, i, slots), r[i] * r[i])
 
 
 @wp.kernel
-def _pcg_start(scal: wp.array[float], maxiter: int, rtol2: float, floor2: float, btol2: float,
-               flag: wp.array[wp.int32]):
-    scal[_IT] = 0.0
-    # stop at the tighter of the absolute tolerance and rtol times the initial residual, not below floor
-    # nor below btol |b| (the round-off level of the right-hand side)
-    scal[_ATOL2] = wp.max(wp.max(wp.min(scal[_ATOL2], rtol2 * scal[_RR]), floor2), btol2 * scal[_BB])
-    if scal[_RR] > scal[_ATOL2] and maxiter > 0 and scal[_RZ] > 0.0:
+def _pcg_start(scal: wp.array[float], share: wp.array[float], atol2: float, maxiter: int, rtol2: float,
+               floor2: float, btol2: float, active: wp.array[wp.int32], flag: wp.array[wp.int32]):
+    g = wp.tid()
+    b = g * _NS
+    scal[b + _IT] = 0.0
+    # stop at the tighter of the absolute tolerance (the group's share of it) and rtol times the initial residual,
+    # not below floor nor below btol |b| (the round-off level of the right-hand side)
+    a2 = wp.max(wp.max(wp.min(atol2 * share[g], rtol2 * scal[b + _RR]), floor2 * share[g]), btol2 * scal[b + _BB])
+    scal[b + _ATOL2] = a2
+    if scal[b + _RR] > a2 and maxiter > 0 and scal[b + _RZ] > 0.0:
+        active[g] = 1
         flag[0] = 1
     else:
-        flag[0] = 0
+        active[g] = 0
 
 
 @wp.kernel
-def _pcg_pap(p: wp.array[float], ap: wp.array[float], slots: int, parts: wp.array[float]):
+def _pcg_pap(p: wp.array[float], ap: wp.array[float], groups: wp.array[wp.int32], ngroups: int, slots: int,
+             parts: wp.array[float]):
     i = wp.tid()
-    wp.atomic_add(parts, _slot(_PAP, i, slots), p[i] * ap[i])
+    wp.atomic_add(parts, _slot(_PAP, _group(groups, i, ngroups), i, slots), p[i] * ap[i])
 
 
 @wp.kernel
-def _pcg_update(p: wp.array[float], ap: wp.array[float], dinv: wp.array[float], scal: wp.array[float], slots: int,
+def _pcg_update(p: wp.array[float], ap: wp.array[float], dinv: wp.array[float], scal: wp.array[float],
+                groups: wp.array[wp.int32], ngroups: int, active: wp.array[wp.int32], slots: int,
                 x: wp.array[float], r: wp.array[float], z: wp.array[float], parts: wp.array[float]):
     i = wp.tid()
+    g = _group(groups, i, ngroups)
+    if active[g] == 0:  # this group has converged: frozen
+        return
+    b = g * _NS
     alpha = float(0.0)
-    if scal[_PAP] > 0.0:
-        alpha = scal[_RZ] / scal[_PAP]
+    if scal[b + _PAP] > 0.0:
+        alpha = scal[b + _RZ] / scal[b + _PAP]
     x[i] = x[i] + alpha * p[i]
     ri = r[i] - alpha * ap[i]
     r[i] = ri
     zi = dinv[i] * ri
     z[i] = zi
-    wp.atomic_add(parts, _slot(_RR, i, slots), ri * ri)
-    wp.atomic_add(parts, _slot(_RZN, i, slots), ri * zi)
+    wp.atomic_add(parts, _slot(_RR, g, i, slots), ri * ri)
+    wp.atomic_add(parts, _slot(_RZN, g, i, slots), ri * zi)
 
 
 @wp.kernel
-def _pcg_scalars(scal: wp.array[float], maxiter: int, flag: wp.array[wp.int32]):
-    it = scal[_IT] + 1.0
-    scal[_IT] = it
-    beta = float(0.0)
-    if scal[_RZ] > 0.0:
-        beta = scal[_RZN] / scal[_RZ]
-    scal[_BETA] = beta
-    scal[_RZ] = scal[_RZN]
-    if scal[_RR] > scal[_ATOL2] and int(it) < maxiter and scal[_PAP] > 0.0:
-        flag[0] = 1
-    else:
-        flag[0] = 0
-    scal[_PAP] = 0.0
-    scal[_RZN] = 0.0
-    scal[_RR] = 0.0
+def _pcg_scalars(scal: wp.array[float], maxiter: int, ngroups: int, active: wp.array[wp.int32],
+                 flag: wp.array[wp.int32]):
+    g = wp.tid()
+    b = g * _NS
+    if active[g] == 1:
+        it = scal[b + _IT] + 1.0
+        scal[b + _IT] = it
+        wp.atomic_max(scal, ngroups * _NS, it)
+        beta = float(0.0)
+        if scal[b + _RZ] > 0.0:
+            beta = scal[b + _RZN] / scal[b + _RZ]
+        scal[b + _BETA] = beta
+        scal[b + _RZ] = scal[b + _RZN]
+        if scal[b + _RR] > scal[b + _ATOL2] and int(it) < maxiter and scal[b + _PAP] > 0.0:
+            flag[0] = 1
+        else:
+            active[g] = 0
+    scal[b + _PAP] = 0.0
+    scal[b + _RZN] = 0.0
+    scal[b + _RR] = 0.0
 
 
 @wp.kernel
-def _pcg_direction(z: wp.array[float], scal: wp.array[float], p: wp.array[float]):
+def _pcg_direction(z: wp.array[float], scal: wp.array[float], groups: wp.array[wp.int32], ngroups: int,
+                   active: wp.array[wp.int32], p: wp.array[float]):
     i = wp.tid()
-    p[i] = z[i] + scal[_BETA] * p[i]
+    g = _group(groups, i, ngroups)
+    if active[g] == 1:
+        p[i] = z[i] + scal[g * _NS + _BETA] * p[i]
+
+
+def world_groups(model, components: int = 1):
+    """``(groups, ngroups)`` for a :class:`PCG` over ``components`` unknowns per particle (interleaved: unknown
+    ``components * i + c`` belongs to particle ``i``): group ``world + 1`` (0 for global particles, world -1).
+    ``(None, 1)`` for a model with one world (one CG, no group lookups)."""
+    import numpy as np
+
+    if int(getattr(model, "world_count", 1) or 1) <= 1 or model.particle_count == 0:
+        return None, 1
+    w = model.particle_world.numpy().astype(np.int32) + 1
+    g = np.repeat(w, components) if components > 1 else w
+    return wp.array(g, dtype=wp.int32, device=model.device), int(model.world_count) + 1
 
 
 def reduction_slots(n: int, device=None, cap: int = 2048) -> int:
@@ -154,39 +201,60 @@ class PCG:
         launch: launcher used for every kernel (the effects pipeline counts launches through it).
         share: another solver whose work arrays (``r``, ``z``, ``p``, ``ap``, ``scalars``, ``flag``) this one
             borrows, for a solve that runs when the other's results are no longer needed (no extra memory).
-        slots: partial sums per dot product (a power of two; default :func:`reduction_slots`: 2,048 on CUDA, 1 on
-            the CPU, where 1 adds straight into the scalars as a plain sequential sum).
+        slots: partial sums per dot product and group (a power of two; default :func:`reduction_slots` of the
+            group size: up to 2,048 on CUDA, 1 on the CPU, where 1 adds straight into the scalars as a plain
+            sequential sum).
+        groups: ``(n,)`` int32 group of each unknown in ``[0, ngroups)`` (e.g. its Newton world) for a block
+            diagonal ``A`` whose blocks must not see each other: one CG per group in lockstep (own step lengths,
+            own stop test with ``atol`` and ``floor`` scaled by the group's share of the unknowns, frozen once
+            converged). None: one group.
+        ngroups: number of groups (with ``groups``).
 
     Attributes:
-        iterations: ``(1,)``-slot of ``scalars`` holding the iteration count of the last solve (device).
+        iteration_slot: index into ``scalars`` of the iteration count of the last solve (its slowest group).
     """
 
     def __init__(self, n: int, device, matvec, diag_inv: wp.array, atol: float, maxiter: int, launch=wp.launch,
                  rtol: float = 0.0, floor: float = 0.0, btol: float = 0.0, share: PCG | None = None,
-                 slots: int | None = None):
+                 slots: int | None = None, groups: wp.array | None = None, ngroups: int = 1):
+        import numpy as np
+
         self.n, self.device, self.matvec, self.diag_inv = n, device, matvec, diag_inv
         self.maxiter = int(maxiter)
         self.launch = launch
+        self.ngroups = int(ngroups) if groups is not None else 1
+        if groups is not None:
+            g = groups.numpy()
+            if g.shape != (n,) or (n and (g.min() < 0 or g.max() >= self.ngroups)):
+                raise ValueError(f"PCG: groups must be ({n},) values in [0, {self.ngroups}), got shape {g.shape}")
+            share_np = np.bincount(g, minlength=self.ngroups).astype(np.float32) / max(n, 1)
+        else:
+            share_np = np.ones(1, dtype=np.float32)
+        self.groups = groups if groups is not None and self.ngroups > 1 else wp.zeros(1, dtype=wp.int32, device=device)
+        self.share = wp.array(share_np, dtype=float, device=device)
+        self.iteration_slot = self.ngroups * 8
         if share is not None:
-            if share.n != n:
-                raise ValueError(f"PCG: cannot share the work arrays of a solver of size {share.n} (this one: {n})")
+            if share.n != n or share.ngroups != self.ngroups:
+                raise ValueError(f"PCG: cannot share the work arrays of a solver of size {share.n} / {share.ngroups} "
+                                 f"groups (this one: {n} / {self.ngroups})")
             self.r, self.z, self.p, self.ap = share.r, share.z, share.p, share.ap
-            self.scalars, self.flag = share.scalars, share.flag
+            self.scalars, self.flag, self.active = share.scalars, share.flag, share.active
             self.slots, self.parts = share.slots, share.parts
         else:
             self.r = wp.zeros(n, dtype=float, device=device)
             self.z = wp.zeros(n, dtype=float, device=device)
             self.p = wp.zeros(n, dtype=float, device=device)
             self.ap = wp.zeros(n, dtype=float, device=device)
-            self.scalars = wp.zeros(8, dtype=float, device=device)
+            self.scalars = wp.zeros(8 * self.ngroups + 1, dtype=float, device=device)
             self.flag = wp.zeros(1, dtype=wp.int32, device=device)
-            self.slots = int(slots) if slots else reduction_slots(n, device)
+            self.active = wp.zeros(self.ngroups, dtype=wp.int32, device=device)
+            self.slots = int(slots) if slots else reduction_slots(max(n // self.ngroups, 1), device)
             if self.slots & (self.slots - 1):
                 raise ValueError(f"PCG: slots must be a power of two, got {self.slots}")
             if self.slots == 1:  # the dot products add straight into the scalars: no fold (the old sequential sums)
                 self.parts = self.scalars
             else:  # partial sums, kept zero between uses
-                self.parts = wp.zeros(8 * self.slots, dtype=float, device=device)
+                self.parts = wp.zeros(8 * self.ngroups * self.slots, dtype=float, device=device)
         self._atol2 = float(atol) ** 2
         self._rtol2 = float(rtol) ** 2 if rtol > 0.0 else 1.0e30
         self._floor2 = float(floor) ** 2
@@ -194,34 +262,35 @@ class PCG:
 
     def solve(self, b: wp.array, x: wp.array):
         """Iterate from the initial guess ``x`` (updated in place). No host round trip."""
-        dev, n, S = self.device, self.n, self.slots
+        dev, n, S, G, g = self.device, self.n, self.slots, self.ngroups, self.groups
         self.scalars.zero_()
-        self.scalars[_ATOL2 : _ATOL2 + 1].fill_(self._atol2)
+        self.flag.zero_()
         if self._btol2 > 0.0:
-            self.launch(_pcg_bnorm, dim=n, inputs=[b, S, self.parts], device=dev)
+            self.launch(_pcg_bnorm, dim=n, inputs=[b, g, G, S, self.parts], device=dev)
             self._fold(_BB, -1)
         self.matvec(x, b, self.r, -1.0, 1.0)  # r = b - A x
-        self.launch(_pcg_init, dim=n, inputs=[self.r, self.diag_inv, S], outputs=[self.z, self.p, self.parts],
+        self.launch(_pcg_init, dim=n, inputs=[self.r, self.diag_inv, g, G, S], outputs=[self.z, self.p, self.parts],
                     device=dev)
         self._fold(_RZ, _RR)
-        self.launch(_pcg_start, dim=1, inputs=[self.scalars, self.maxiter, self._rtol2, self._floor2, self._btol2, self.flag],
-                    device=dev)
+        self.launch(_pcg_start, dim=G, inputs=[self.scalars, self.share, self._atol2, self.maxiter, self._rtol2,
+                                               self._floor2, self._btol2, self.active, self.flag], device=dev)
         wp.capture_while(self.flag, self._iterate, x=x)
 
     def _fold(self, q0: int, q1: int):
         if self.slots == 1:
             return
         threads = min(self.slots, _FOLD_THREADS)
-        self.launch(_pcg_fold, dim=threads, inputs=[self.parts, self.slots, threads, q0, q1], outputs=[self.scalars],
-                    device=self.device)
+        self.launch(_pcg_fold, dim=(self.ngroups, threads), inputs=[self.parts, self.slots, threads, q0, q1],
+                    outputs=[self.scalars], device=self.device)
 
     def _iterate(self, x):
-        dev, n, S = self.device, self.n, self.slots
+        dev, n, S, G, g = self.device, self.n, self.slots, self.ngroups, self.groups
         self.matvec(self.p, self.ap, self.ap, 1.0, 0.0)
-        self.launch(_pcg_pap, dim=n, inputs=[self.p, self.ap, S], outputs=[self.parts], device=dev)
+        self.launch(_pcg_pap, dim=n, inputs=[self.p, self.ap, g, G, S], outputs=[self.parts], device=dev)
         self._fold(_PAP, -1)
-        self.launch(_pcg_update, dim=n, inputs=[self.p, self.ap, self.diag_inv, self.scalars, S],
+        self.launch(_pcg_update, dim=n, inputs=[self.p, self.ap, self.diag_inv, self.scalars, g, G, self.active, S],
                     outputs=[x, self.r, self.z, self.parts], device=dev)
         self._fold(_RR, _RZN)
-        self.launch(_pcg_scalars, dim=1, inputs=[self.scalars, self.maxiter, self.flag], device=dev)
-        self.launch(_pcg_direction, dim=n, inputs=[self.z, self.scalars, self.p], device=dev)
+        self.flag.zero_()
+        self.launch(_pcg_scalars, dim=G, inputs=[self.scalars, self.maxiter, G, self.active, self.flag], device=dev)
+        self.launch(_pcg_direction, dim=n, inputs=[self.z, self.scalars, g, G, self.active, self.p], device=dev)

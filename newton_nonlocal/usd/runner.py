@@ -33,15 +33,21 @@ class SceneRunner:
     Args:
         scene: an :class:`~newton_nonlocal.usd.reader.ImportedScene`.
         device: Warp device (default: Warp's default device).
+        worlds: copies of the scene, each in its own Newton world (``ModelBuilder.replicate``, all at the same place:
+            worlds never interact), e.g. for learning workloads; world ``w`` holds particles
+            ``[w n, (w + 1) n)`` and bodies ``[w b, (w + 1) b)`` of the scene's ``n`` particles and ``b`` bodies.
+            The exporter writes world 0.
 
     Attributes:
         model: the Newton model with our particles; ``state``: the current state (after :meth:`step`).
+        control: the rigid model's ``newton.Control`` (None without a rigid solver): set joint targets
+            (``control.joint_target_q``, ``joint_target_qd``) or joint forces between frames.
         solvers: ``{"sph": SolverNonlocalSPH, "pd": SolverProjectivePeridynamics}`` (only those needed).
         rigid_solver: the Newton solver of the bodies, or None.
         frame, time: frames stepped and simulated time [s].
     """
 
-    def __init__(self, scene, device=None):
+    def __init__(self, scene, device=None, worlds: int = 1):
         import newton
 
         from ..core.effects import free_unused_model_buffers
@@ -51,7 +57,10 @@ class SceneRunner:
         self.device = wp.get_device(device)
         self.fps = float(scene.settings["fps"])
         self.dt = 1.0 / self.fps
-        self.model = scene.builder.finalize(self.device)
+        if not (isinstance(worlds, int) and worlds >= 1):
+            raise ValueError(f"SceneRunner: worlds must be an int >= 1, got {worlds!r}")
+        self.worlds = worlds
+        self.model = self._replicated(scene.builder, worlds).finalize(self.device)
         free_unused_model_buffers(self.model)  # Newton's particle BVH and hash grid: no solver here reads them
         self.solvers = {}
         if scene.sph_config is not None:
@@ -62,8 +71,9 @@ class SceneRunner:
         self._graph = None
         self.use_graph = self.device.is_cuda
         self.rigid_solver = None
+        self.control = None
         if scene.rigid_builder is not None:
-            self.rigid_model = scene.rigid_builder.finalize(self.device)
+            self.rigid_model = self._replicated(scene.rigid_builder, worlds).finalize(self.device)
             kind = scene.settings["rigidSolver"]
             if kind == "xpbd":
                 self.rigid_solver = newton.solvers.SolverXPBD(self.rigid_model, iterations=4)
@@ -73,7 +83,7 @@ class SceneRunner:
                 self.rigid_solver = newton.solvers.SolverSemiImplicit(self.rigid_model)
             self._rs0, self._rs1 = self.rigid_model.state(), self.rigid_model.state()
             newton.eval_fk(self.rigid_model, self.rigid_model.joint_q, self.rigid_model.joint_qd, self._rs0)
-            self._control = self.rigid_model.control()
+            self.control = self.rigid_model.control()
             self._wrench = wp.zeros(self.rigid_model.body_count, dtype=wp.spatial_vector, device=self.device)
             self._pipeline = newton.CollisionPipeline(self.rigid_model)
             self._contacts = self._pipeline.contacts()
@@ -82,6 +92,16 @@ class SceneRunner:
         self.frame = 0
         self.time = 0.0
         self.wall = 0.0
+
+    @staticmethod
+    def _replicated(builder, worlds: int):
+        if worlds == 1:
+            return builder
+        import newton
+
+        b = newton.ModelBuilder(up_axis=builder.up_axis, gravity=builder.gravity)
+        b.replicate(builder, worlds)
+        return b
 
     @property
     def effects(self) -> dict[str, tuple[str, ...]]:
@@ -95,7 +115,7 @@ class SceneRunner:
             self._rs0.clear_forces()
             wp.copy(self._rs0.body_f, self._wrench)
             self._pipeline.collide(self._rs0, self._contacts)
-            self.rigid_solver.step(self._rs0, self._rs1, self._control, self._contacts, h)
+            self.rigid_solver.step(self._rs0, self._rs1, self.control, self._contacts, h)
             self._rs0, self._rs1 = self._rs1, self._rs0
 
     def _particle_frame(self):

@@ -154,3 +154,32 @@ def test_replicated_worlds_of_plate_on_sand_do_not_interact():
     for w in range(2):
         np.testing.assert_allclose(q2[w * n:(w + 1) * n], q1, atol=1e-6)
         np.testing.assert_allclose(b2[w], b1[0], atol=1e-6)
+
+
+def test_a_world_does_not_depend_on_what_another_world_holds():
+    """Replicated worlds for learning workloads (issue 6): world 0 (a 5000 kg/m^3 plate on sand, 2 cm grains) next
+    to a world 1 that holds a 9000 kg/m^3 plate steps bit for bit like world 0 alone, with the ``cg`` global step
+    (10 iterations): the conjugate gradient runs one CG per world (``core.pcg.PCG(groups=...)``). Measured with
+    one CG over both worlds: world 0's sand 6.0e-6 m and its plate 3.8e-6 m off the lone run after 24 steps (the
+    step lengths mixed both worlds' residuals). Lagged loop at 240 steps/s, CPU."""
+    import warnings
+
+    def models(densities):
+        out = []
+        for particles in (True, False):
+            b = newton.ModelBuilder()
+            for d in densities:
+                b.replicate(sand_bed_with_plate(plate_density=d, particles=particles, spacing=0.02), 1)
+            out.append(b.finalize("cpu"))
+        return out
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the plasticity substeps advice
+        _, sp1, _ = run_lagged(*models([5000.0]), 24, 240.0, solver="cg", iterations=10)
+        pd2, sp2, _ = run_lagged(*models([5000.0, 9000.0]), 24, 240.0, solver="cg", iterations=10)
+    n = sp1.particle_q.shape[0]
+    q1, q2 = sp1.particle_q.numpy(), sp2.particle_q.numpy()
+    assert pd2.model.world_count == 2 and pd2.pipeline.get("elasticity").cg.ngroups == 3
+    assert np.abs(q2[n:] - q2[:n]).max() > 1e-4  # the worlds do differ (the heavier plate sinks deeper)
+    np.testing.assert_array_equal(q2[:n], q1)
+    np.testing.assert_array_equal(sp2.body_q.numpy()[0], sp1.body_q.numpy()[0])

@@ -19,7 +19,7 @@ from ...core.effects import Effect, Pipeline, solver_memory
 from ...core.neighbors import CellGrid
 from ...materials import drucker_prager_constants
 from ...core.kernels import speed_max
-from ...core.pcg import PCG
+from ...core.pcg import PCG, world_groups
 from . import kernels
 from .calibration import KIND_ROD, KIND_SHELL, KIND_SOLID, calibrate, prototype_offsets
 
@@ -80,8 +80,10 @@ class _Elasticity(Effect):
             self.b = wp.zeros(3 * n, dtype=float, device=dev)
             self.xf = wp.zeros(3 * n, dtype=float, device=dev)
             self.diag_inv = wp.ones(3 * n, dtype=float, device=dev)
+            groups, ngroups = world_groups(solver.model, 3)  # one CG per world: worlds never see each other
             self.cg = PCG(3 * n, dev, self._matvec, self.diag_inv, 0.0, cfg.cg_max_iterations,
-                          launch=solver.pipeline.launcher(self.name), rtol=cfg.cg_tolerance, btol=1.0e-6)
+                          launch=solver.pipeline.launcher(self.name), rtol=cfg.cg_tolerance, btol=1.0e-6,
+                          groups=groups, ngroups=ngroups)
         self.aa_depth = int(cfg.anderson_depth)
         if self.aa_depth:
             self.f_prev = wp.zeros(n, dtype=wp.vec3, device=dev)

@@ -934,8 +934,8 @@ def add_particle_reaction(reaction: wp.array[wp.vec3], timer: wp.array[float], p
 
 
 @wp.kernel
-def accumulate_iterations(pcg_scalars: wp.array[float], stats: wp.array[float]):
-    it = pcg_scalars[5]
+def accumulate_iterations(pcg_scalars: wp.array[float], slot: int, stats: wp.array[float]):
+    it = pcg_scalars[slot]
     wp.atomic_add(stats, 1, it)
     wp.atomic_max(stats, 3, it)
 

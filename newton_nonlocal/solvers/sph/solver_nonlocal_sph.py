@@ -17,7 +17,7 @@ from ...core.boundary import build_shape_set, prototype_tables, touches_dynamic_
 from ...core.kernels import pair_weight_np
 from ...core.effects import Effect, Pipeline, solver_memory
 from ...core.neighbors import NeighborList
-from ...core.pcg import PCG
+from ...core.pcg import PCG, world_groups
 from . import kernels
 
 __all__ = ["SolverNonlocalSPH"]
@@ -281,9 +281,10 @@ class _Pressure(Effect):
         self.air_pressure = wp.zeros(1, dtype=float, device=dev)  # placeholder; surface_tension links its own
         self.has_air_pressure = 0
         self._weights_done = False
+        groups, ngroups = world_groups(solver.model)  # one CG per world: worlds never see each other
         self.cg = PCG(n, dev, self._matvec, self.diag_inv, self.atol, cfg.max_pressure_iterations,
                       launch=solver.pipeline.launcher(self.name), rtol=cfg.relative_tolerance,
-                      floor=1.0e-3 * self.atol)
+                      floor=1.0e-3 * self.atol, groups=groups, ngroups=ngroups)
 
     def _matvec(self, x, y, z, alpha, beta):
         s = self.solver
@@ -338,7 +339,8 @@ class _Pressure(Effect):
         if self.coupling is not None:
             self.coupling.pre_solve(self)
         self.cg.solve(self.rhs, self.s)
-        self.launch(kernels.accumulate_iterations, dim=1, inputs=[self.cg.scalars, s._stats], device=dev)
+        self.launch(kernels.accumulate_iterations, dim=1, inputs=[self.cg.scalars, self.cg.iteration_slot, s._stats],
+                    device=dev)
         if s.config.cavitation_threshold is not None:
             self.launch(kernels.cavitate, dim=s._n,
                         inputs=[s._active, s._density, s._material, s._mat_density, float(s.config.cavitation_threshold),
@@ -494,7 +496,8 @@ class _CapillaryWaves(Effect):
         self.rhs, self.diag_inv = pressure.rhs, pressure.diag_inv
         self.cg = PCG(n, dev, self._matvec, self.diag_inv, 1.0e18, cfg.max_wave_iterations,
                       launch=solver.pipeline.launcher(self.name), rtol=cfg.wave_tolerance, btol=1.0e-6,
-                      share=pressure.cg)
+                      share=pressure.cg, groups=pressure.cg.groups if pressure.cg.ngroups > 1 else None,
+                      ngroups=pressure.cg.ngroups)
 
     def _matvec(self, x, y, z, alpha, beta):
         s = self.solver
