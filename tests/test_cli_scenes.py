@@ -229,22 +229,25 @@ def _lowest_collider_point(model, body_q: np.ndarray) -> float:
 
 def test_robot_in_sand_is_carried_by_the_sand():
     """``robot_in_sand.usda`` (Newton's ant, 45.5 kg, Featherstone, on a 16 cm Drucker-Prager sand bed) at twice the
-    authored spacing (8 cm, 2 layers) for 0.6 s: the robot drops ~0.1 m, lands at ~2 m/s and comes to rest standing
-    on the sand.
+    authored spacing (8 cm, 2 layers) for 0.6 s: the robot, ankles at 55 deg (its authored joint state), drops 2 cm
+    onto the sand and comes to rest standing on it.
 
     - Only the sand holds it: the rigid model has its own ground at z = 0, so a foot through the bed would be held
       there. Over frames 48-144 the sand's impulse on the robot (its ``collect_body_wrenches`` times dt), gravity's
-      and the robot's momentum change balance to 1 % of m g T (measured 3e-5: no other force acts).
-    - It comes to rest: over the last 0.2 s the mean push is m g within 5 % (measured 1.015; single frames range
-      0.6-2.0 m g, the lagged contact chatters).
-    - The feet stay on the bed (lowest point measured 0.149 m, ~1 cm into the top surface at 0.16 m), no NaN, no
-      grain faster than the landing (measured 1.6 m/s)."""
+      and the robot's momentum change balance to 1 % of m g T (measured 1.4e-5: no other force acts).
+    - It comes to rest: over the last 0.2 s the mean push is m g within 5 % (measured 1.006; single frames
+      0.95-1.10 m g; before the joint state was read, the ankles started outside their limits, were snapped in and
+      the robot hopped: 0.6-2.0 m g).
+    - The feet stay on the bed (lowest point measured 0.146 m, ~1.4 cm into the top surface at 0.16 m), no NaN,
+      no grain faster than 3 m/s (measured 1.25 m/s)."""
     import warp as wp
 
     from newton_nonlocal.usd import SceneRunner, import_usd
 
     runner = SceneRunner(import_usd(os.path.join(SCENES, "robot_in_sand.usda"), spacing_scale=2.0), "cpu")
     rm = runner.rigid_model
+    ankles = [v for k, v in runner.initial_joint_positions.items() if k.endswith("_foot")]
+    assert len(ankles) == 4 and np.allclose(np.abs(ankles), np.radians(55.0), atol=1e-6), ankles  # joint state read
     m = rm.body_mass.numpy()
     weight, dt = float(m.sum()) * 9.81, runner.dt
     wrench = wp.zeros(rm.body_count, dtype=wp.spatial_vector, device="cpu")
@@ -269,7 +272,7 @@ def test_robot_in_sand_is_carried_by_the_sand():
 def test_replicated_robot_in_sand_worlds_match_one_world():
     """Issue 6's replicated worlds through the player: ``SceneRunner(scene, worlds=2)`` holds two copies of
     ``robot_in_sand.usda`` (twice the spacing) in the *same* place, each in its own world; after 72 frames (the ant
-    has landed at ~frame 30 and pressed the sand by ~8 mm) each world's sand and robot equal the one-world run (measured: 6e-8 m for particles,
+    has landed and pressed the sand by ~9 mm) each world's sand and robot equal the one-world run (measured: 6e-8 m for particles,
     0 for bodies; copies that interacted would collide and blow up)."""
     from newton_nonlocal.usd import SceneRunner, import_usd
 

@@ -236,7 +236,8 @@ def robot_in_sand(density: float = 250.0, stiffness: float = 5.0, damping: float
 
     The asset's links have a density of 1 kg/m^3 and drives of 0.04 N m/deg; this layer overrides them (``over``
     prims, the asset itself is unchanged) with ``density`` [kg/m^3] and drive ``stiffness`` / ``damping`` per
-    degree so that the robot weighs ~45 kg and holds its pose."""
+    degree so that the robot weighs ~45 kg and holds its pose, and starts the ankles at 55 deg (``PhysicsJointStateAPI``;
+    the asset's 0 deg lies outside their 30-100 deg limits), the feet ``drop`` [m] above the bed."""
     st = _stage("robot_in_sand.usda")
     define_physics_scene(st, fps=fps, frames=int(fps), rigidSolver=rigid, rigidSubsteps=4,
                          **{"pd:solver": "cg", "pd:iterations": 10})
@@ -258,7 +259,8 @@ def robot_in_sand(density: float = 250.0, stiffness: float = 5.0, damping: float
     _collider_box(st, "/World/Box/WallY1", (0.0, 0.5 * L + t, h), (0.5 * L, t, h))
     ant = st.DefinePrim("/World/Ant", "Xform")
     ant.GetReferences().AddReference("./assets/ant.usda", "/ant")
-    UsdGeom.XformCommonAPI(ant).SetTranslate(Gf.Vec3d(0.0, 0.0, depth + drop + 0.6))
+    # torso 0.543 m above the feet's lowest point with the ankles at 55 deg: the feet start ``drop`` above the bed
+    UsdGeom.XformCommonAPI(ant).SetTranslate(Gf.Vec3d(0.0, 0.0, depth + drop + 0.543))
     ref = Usd.Stage.Open(os.path.join(HERE, "assets", "ant.usda"))
     for p in ref.GetPrimAtPath("/ant").GetAllChildren():
         if p.HasAPI(UsdPhysics.RigidBodyAPI):
@@ -268,6 +270,11 @@ def robot_in_sand(density: float = 250.0, stiffness: float = 5.0, damping: float
         o = st.OverridePrim(f"/World/Ant/joints/{p.GetName()}")
         o.CreateAttribute("drive:angular:physics:stiffness", Sdf.ValueTypeNames.Float).Set(float(stiffness))
         o.CreateAttribute("drive:angular:physics:damping", Sdf.ValueTypeNames.Float).Set(float(damping))
+        lo, hi = p.GetAttribute("physics:lowerLimit").Get(), p.GetAttribute("physics:upperLimit").Get()
+        if lo > 0.0 or hi < 0.0:  # the ankles: the asset's 0 deg lies outside their limits; start and hold at 55 deg
+            ankle = 55.0 if lo > 0.0 else -55.0
+            o.CreateAttribute("state:angular:physics:position", Sdf.ValueTypeNames.Float).Set(ankle)
+            o.CreateAttribute("drive:angular:physics:targetPosition", Sdf.ValueTypeNames.Float).Set(ankle)
     st.GetRootLayer().Save()
 
 

@@ -28,6 +28,8 @@ __all__ = [
     "TABLE_SIZE",
     "ShapeSet",
     "build_shape_set",
+    "shape_slot",
+    "shape_span",
     "prototype_tables",
     "shape_query",
     "sweep_shape",
@@ -45,6 +47,9 @@ class ShapeSet:
     """Device view of the shapes that particles collide with (indices into the model's shape arrays)."""
 
     count: int
+    grouped: int  # 1: slots sorted by world (global shapes first), a particle visits only its world's
+    glob: int  # global shapes (world -1), slots [0, glob) when grouped
+    wstart: wp.array[int]  # (worlds + 1,) first slot of each world's shapes when grouped
     ids: wp.array[int]
     type: wp.array[int]
     body: wp.array[int]
@@ -121,6 +126,20 @@ def build_shape_set(model, *, solver_name: str) -> tuple[ShapeSet, list[int]]:
             bounds.append(_shape_bound(model, s, t, scales[s]))
     ss = ShapeSet()
     ss.count = len(ids)
+    ss.grouped, ss.glob = 0, 0
+    ss.wstart = wp.zeros(1, dtype=int, device=device)
+    nw = int(getattr(model, "world_count", 1) or 1)
+    if nw > 1 and ids:
+        # several worlds: slots sorted by world (global shapes first, then world 0, 1, ...), so that a particle
+        # loops over the global shapes and its own world's only (else every particle would test every world's
+        # shapes: 64 replicated robot-in-sand worlds took 5.4x the wall time of 16)
+        sw = model.shape_world.numpy()
+        order = sorted(range(len(ids)), key=lambda k: (int(sw[ids[k]]) >= 0, int(sw[ids[k]]), k))
+        ids, bounds = [ids[k] for k in order], [bounds[k] for k in order]
+        wl = np.array([int(sw[s]) for s in ids])
+        ss.grouped, ss.glob = 1, int(np.count_nonzero(wl < 0))
+        start = np.searchsorted(wl, np.arange(nw + 1), side="left")
+        ss.wstart = wp.array(start.astype(np.int32), dtype=int, device=device)
     ss.ids = wp.array(ids if ids else [0], dtype=int, device=device)
     ss.bound = wp.array(bounds if bounds else [0.0], dtype=float, device=device)
     if model.shape_count:
@@ -164,6 +183,23 @@ def _sdf_analytic(geo_type: int, scale: wp.vec3, p: wp.vec3) -> float:
     if geo_type == GeoType.PLANE:
         return sdf_plane(p, scale[0] * 0.5, scale[1] * 0.5)
     return 1.0e10
+
+
+@wp.func
+def shape_span(shapes: ShapeSet, world: int) -> int:
+    """How many shape slots a particle of ``world`` visits: every slot, or (several worlds) the global shapes and
+    its own world's; loop ``for j in range(shape_span(shapes, w))`` with ``k = shape_slot(shapes, w, j)``."""
+    if shapes.grouped == 0 or world < 0:
+        return shapes.count
+    return shapes.glob + shapes.wstart[world + 1] - shapes.wstart[world]
+
+
+@wp.func
+def shape_slot(shapes: ShapeSet, world: int, j: int) -> int:
+    """Slot of the ``j``-th shape a particle of ``world`` visits (see :func:`shape_span`)."""
+    if shapes.grouped == 0 or world < 0 or j < shapes.glob:
+        return j
+    return shapes.wstart[world] + j - shapes.glob
 
 
 @wp.func

@@ -81,6 +81,7 @@ class SceneRunner:
                 self.rigid_solver = newton.solvers.SolverFeatherstone(self.rigid_model)
             else:
                 self.rigid_solver = newton.solvers.SolverSemiImplicit(self.rigid_model)
+            self.initial_joint_positions = self._authored_joint_positions()  # before the states copy joint_q
             self._rs0, self._rs1 = self.rigid_model.state(), self.rigid_model.state()
             newton.eval_fk(self.rigid_model, self.rigid_model.joint_q, self.rigid_model.joint_qd, self._rs0)
             self.control = self.rigid_model.control()
@@ -92,6 +93,44 @@ class SceneRunner:
         self.frame = 0
         self.time = 0.0
         self.wall = 0.0
+
+    def _authored_joint_positions(self) -> dict:
+        """Initial positions of revolute and prismatic joints from ``PhysicsJointStateAPI``
+        (``state:angular:physics:position`` [deg], ``state:linear:physics:position`` [m]) on their USD prims, which
+        Newton's ``add_usd`` leaves at 0 (an ankle authored at 55 deg with limits 30-100 deg would otherwise start
+        outside its limits and be snapped in). Sets ``rigid_model.joint_q`` (every world) and returns
+        ``{joint prim path: value}`` [rad or m]."""
+        import math
+
+        import newton
+
+        stage = self.scene.stage
+        labels = list(getattr(self.rigid_model, "joint_label", []) or [])
+        if stage is None or not labels:
+            return {}
+        types = self.rigid_model.joint_type.numpy()
+        q_start = self.rigid_model.joint_q_start.numpy()
+        q = self.rigid_model.joint_q.numpy()
+        found = {}
+        for j, path in enumerate(labels):
+            if int(types[j]) not in (int(newton.JointType.REVOLUTE), int(newton.JointType.PRISMATIC)):
+                continue
+            prim = stage.GetPrimAtPath(path) if isinstance(path, str) and path.startswith("/") else None
+            if prim is None or not prim.IsValid():
+                continue
+            angular = int(types[j]) == int(newton.JointType.REVOLUTE)
+            attr = prim.GetAttribute("state:angular:physics:position" if angular else "state:linear:physics:position")
+            if not attr or not attr.HasAuthoredValue():
+                continue
+            v = float(attr.Get())
+            v = math.radians(v) if angular else v
+            if not math.isfinite(v):
+                raise ValueError(f"{path}: {attr.GetName()} = {attr.Get()!r} is not finite")
+            q[q_start[j]] = v
+            found[path] = v
+        if found:
+            self.rigid_model.joint_q.assign(q)
+        return found
 
     @staticmethod
     def _replicated(builder, worlds: int):

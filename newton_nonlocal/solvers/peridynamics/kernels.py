@@ -26,7 +26,7 @@ from typing import Any
 
 import warp as wp
 
-from ...core.boundary import ShapeSet, shape_query, sweep_shape
+from ...core.boundary import ShapeSet, shape_query, shape_slot, shape_span, sweep_shape
 from ...core.neighbors import cell_bucket, cell_of
 
 # stats slots
@@ -366,7 +366,8 @@ def local_step(
     wi = world[i]
     if collide[i] != 0 and inv_mass[i] > 0.0 and shapes.count > 0:
         reach = wp.length(yi - x0) + ri
-        for k in range(shapes.count):
+        for kk in range(shape_span(shapes, wi)):
+            k = shape_slot(shapes, wi, kk)
             if couple != 0 and dynamic_shape(shapes, body_mass, k) >= 0:
                 # pushed by a dynamic body in the finalize pass, which the coarse correction cannot see
                 if coarse != 0:
@@ -398,7 +399,8 @@ def local_step(
             if touch != 0:
                 fri = 1
             else:
-                for k in range(shapes.count):
+                for kk in range(shape_span(shapes, wi)):
+                    k = shape_slot(shapes, wi, kk)
                     if couple != 0 and dynamic_shape(shapes, body_mass, k) >= 0:
                         continue
                     hf, df, nf, vf = shape_query(shapes, k, yi, wi, ri * FRICTION_BAND, eps)
@@ -959,7 +961,8 @@ def finalize(
     if collide[i] != 0 and inv_mass[i] > 0.0:
         wi = world[i]
         reach = wp.length(y - x0) + radius[i]
-        for k in range(shapes.count):
+        for kk in range(shape_span(shapes, wi)):
+            k = shape_slot(shapes, wi, kk)
             hit0, d0, n0, vs0 = shape_query(shapes, k, x0, wi, reach, eps)
             if hit0 == 0:
                 continue
@@ -1060,7 +1063,8 @@ def friction_load_contacts(
     inv_h = 1.0 / timer[1]
     wp.atomic_add(load, slot, (mass[i] * inv_h * inv_h) * (y - y_buf[int(scal[SC_K]) % 3, i]))
     if collide[i] != 0 and inv_mass[i] > 0.0:
-        for k in range(shapes.count):
+        for kk in range(shape_span(shapes, world[i])):
+            k = shape_slot(shapes, world[i], kk)
             hit, dist, n, vs = shape_query(shapes, k, y, world[i], radius[i] * FRICTION_BAND, eps)
             if hit != 0:
                 wp.atomic_add(count, slot, n)

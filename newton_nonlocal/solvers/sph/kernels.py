@@ -26,7 +26,7 @@ printed eq. (83) has the opposite sign of ``n_ij``.
 
 import warp as wp
 
-from ...core.boundary import ShapeSet, add_wrench, advance_pose, shape_query, sweep_shape, table_lookup  # noqa: F401 (add_wrench: used by the solver)
+from ...core.boundary import ShapeSet, add_wrench, advance_pose, shape_query, shape_slot, shape_span, sweep_shape, table_lookup  # noqa: F401 (add_wrench: used by the solver)
 from ...core.kernels import cubic_kernel, cubic_kernel_derivative, pair_weight, speed_max  # noqa: F401 (speed_max: used by the solver)
 
 
@@ -215,7 +215,8 @@ def _wall_sums(shapes: ShapeSet, x: wp.vec3, world: int, proto: Prototype):
     """
     keep_a = float(1.0)
     A_s = float(0.0)
-    for k in range(shapes.count):
+    for kk in range(shape_span(shapes, world)):
+        k = shape_slot(shapes, world, kk)
         hit, d, n, vs = shape_query(shapes, k, x, world, proto.h, proto.eps)
         if hit != 0:
             t = table_lookup(proto.table, d, proto.h)
@@ -311,7 +312,8 @@ def solid_gradient_sum(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int,
     where air is missing too, the wall tables blend in. Shared by the divergence and the body reaction.
     """
     C = wp.vec3(0.0)
-    for k in range(shapes.count):
+    for kk in range(shape_span(shapes, wi)):
+        k = shape_slot(shapes, wi, kk)
         hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
         if hit != 0:
             C += table_lookup(proto.table, dist, proto.h)[2] * n
@@ -326,7 +328,8 @@ def solid_pair_weight(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int, 
     T is split over the nearby solids by their normals, so corners are neither counted twice nor missed."""
     ck = table_lookup(proto.table, dist, proto.h)[2]
     share = float(0.0)
-    for l in range(shapes.count):
+    for ll in range(shape_span(shapes, wi)):
+        l = shape_slot(shapes, wi, ll)
         hl, dl, nl, vl = shape_query(shapes, l, xi, wi, proto.h, proto.eps)
         if hl != 0:
             share += table_lookup(proto.table, dl, proto.h)[2] * wp.abs(wp.dot(nl, n))
@@ -403,7 +406,8 @@ def compute_rhs(
     wi = world[i]
     if shapes.count > 0:
         T = solid_gradient_sum(shapes, proto, xi, wi, S_b, A_b, a_air[i])
-        for k in range(shapes.count):
+        for kk in range(shape_span(shapes, wi)):
+            k = shape_slot(shapes, wi, kk)
             hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
             if hit != 0:
                 e_k = solid_pair_weight(shapes, proto, xi, wi, T, n, dist)
@@ -458,7 +462,8 @@ def wall_gradient_sum(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: int) 
     wall. Shared by the velocity update and the redistribution."""
     S_s = wp.vec3(0.0)
     keep = float(1.0)
-    for k in range(shapes.count):
+    for kk in range(shape_span(shapes, wi)):
+        k = shape_slot(shapes, wi, kk)
         hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
         if hit != 0:
             t = table_lookup(proto.table, dist, proto.h)
@@ -476,7 +481,8 @@ def solids_on_both_sides(shapes: ShapeSet, proto: Prototype, xi: wp.vec3, wi: in
     """Whether solids within the support face the particle at ``xi`` from both sides along the unit ``q``."""
     plus = int(0)
     minus = int(0)
-    for k in range(shapes.count):
+    for kk in range(shape_span(shapes, wi)):
+        k = shape_slot(shapes, wi, kk)
         hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
         if hit != 0:
             c = wp.dot(n, q)
@@ -621,7 +627,8 @@ def collide_path(shapes: ShapeSet, proto: Prototype, x0: wp.vec3, x1: wp.vec3, v
     """Move ``x0 -> x1`` without crossing any solid (sphere-traced), keep ``clearance`` [m] from every surface, and
     remove the velocity ``vi`` approaching a surface that stopped the particle. Returns ``(x1, vi)``."""
     reach = wp.length(x1 - x0) + clearance + proto.h
-    for k in range(shapes.count):
+    for kk in range(shape_span(shapes, wi)):
+        k = shape_slot(shapes, wi, kk)
         hit, d0, n0, vs0 = shape_query(shapes, k, x0, wi, reach, proto.eps)
         if hit == 0:
             continue
@@ -956,7 +963,8 @@ def min_wall_distance(
     which[i] = -1
     if active[i] == 0:
         return
-    for k in range(shapes.count):
+    for kk in range(shape_span(shapes, world[i])):
+        k = shape_slot(shapes, world[i], kk)
         hit, d, n, vs = shape_query(shapes, k, x[i], world[i], 1.0e9, proto.eps)
         if hit != 0 and d < dmin[i]:
             dmin[i] = d
@@ -1047,7 +1055,8 @@ def coupling_setup(
     T = solid_gradient_sum(shapes, proto, xi, wi, S_b, A_b, a_air[i])
     best = float(0.0)
     best_d = float(0.0)
-    for k in range(shapes.count):
+    for kk in range(shape_span(shapes, wi)):
+        k = shape_slot(shapes, wi, kk)
         hit, dist, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
         if hit == 0:
             continue
