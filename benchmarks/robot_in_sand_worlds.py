@@ -10,6 +10,7 @@ the worlds stay identical (largest distance of any world's grains and links from
 the same, and one CG per world keeps them from seeing each other).
 
     python3 benchmarks/robot_in_sand_worlds.py --device cuda:0 [--worlds 1 16 64] [--frames 48] [--warmup 24]
+    python3 benchmarks/robot_in_sand_worlds.py --device cuda:0 --worlds 16 64 --all-shapes  # the old shape loop
     python3 benchmarks/robot_in_sand_worlds.py --from-json docs/data/robot_in_sand_worlds_h100_20261225.json
 
 Writes ``robot_in_sand_worlds.json`` (after each N), ``.csv`` and ``.png`` under ``--out``.
@@ -66,6 +67,22 @@ def run(worlds: int, frames: int, warmup: int, device: str, spacing_scale: float
             "graph": runner._graph is not None}
 
 
+def visit_all_shapes():
+    """Diagnostic (``--all-shapes``): every particle visits every world's shapes, as before the per-world shape
+    slots of ``core.boundary`` (same kernels; the slots' world grouping switched off)."""
+    import newton_nonlocal.core.boundary as B
+    import newton_nonlocal.solvers.peridynamics.solver_projective_peridynamics as P
+
+    orig = B.build_shape_set
+
+    def every_shape(model, *, solver_name):
+        ss, ids = orig(model, solver_name=solver_name)
+        ss.grouped = 0
+        return ss, ids
+
+    P.build_shape_set = every_shape
+
+
 def plot(rows: list[dict], path: Path, title: str) -> None:
     import matplotlib
 
@@ -93,13 +110,17 @@ def main():
     ap.add_argument("--spacing-scale", type=float, default=1.0)
     ap.add_argument("--out", default=os.environ.get("OUT", "out/benchmarks"))
     ap.add_argument("--from-json", default=None, help="print the table and plot of an earlier run")
+    ap.add_argument("--all-shapes", action="store_true", help="diagnostic: the old loop over every world's shapes")
     a = ap.parse_args()
+    if a.all_shapes:
+        visit_all_shapes()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.from_json:
         res = json.loads(Path(a.from_json).read_text())
     else:
-        res = {"machine": machine_info(), "scene": str(SCENE.relative_to(REPO_ROOT)), "rows": []}
+        res = {"machine": machine_info(), "scene": str(SCENE.relative_to(REPO_ROOT)), "all_shapes": a.all_shapes,
+               "rows": []}
         device = a.device or str(wp.get_device())
         res["machine"]["device"] = wp.get_device(device).name
         for w in a.worlds:
