@@ -55,6 +55,21 @@ def _collider_box(st, path, center, half, *, rigid: bool = False, density: float
     return c
 
 
+def _grid_mesh(st, path: str, xs: np.ndarray, z: float, color):
+    """A flat square quad Mesh with vertices ``(x, y, z)`` for x, y in ``xs`` [m] (vertex ``i n + j`` at
+    ``(xs[i], xs[j])``), for cloth bodies."""
+    n = len(xs)
+    pts = np.array([[x, y, z] for x in xs for y in xs])
+    quads = [(i * n + j, (i + 1) * n + j, (i + 1) * n + j + 1, i * n + j + 1) for i in range(n - 1) for j in range(n - 1)]
+    m = UsdGeom.Mesh.Define(st, path)
+    m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    m.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
+    m.CreateFaceVertexIndicesAttr(Vt.IntArray([k for q in quads for k in q]))
+    m.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    m.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*color)]))
+    return m
+
+
 def _ground(st):
     g = UsdGeom.Plane.Define(st, "/World/Ground")
     g.CreateAxisAttr(UsdGeom.Tokens.z)
@@ -144,15 +159,7 @@ def cloth_and_rod():
     rod = define_particle_material(st, "/World/Looks/Rod", "rod", youngsModulus=1.0e6, poissonsRatio=0.3,
                                    density=1000.0, damping=1.0e-3)
     n, L = 16, 0.6
-    xs = np.linspace(-0.5 * L, 0.5 * L, n)
-    pts = np.array([[x, y, 0.8] for x in xs for y in xs])
-    quads = [(i * n + j, (i + 1) * n + j, (i + 1) * n + j + 1, i * n + j + 1) for i in range(n - 1) for j in range(n - 1)]
-    m = UsdGeom.Mesh.Define(st, "/World/Cloth")
-    m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
-    m.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
-    m.CreateFaceVertexIndicesAttr(Vt.IntArray([k for q in quads for k in q]))
-    m.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    m.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(0.8, 0.2, 0.2)]))
+    m = _grid_mesh(st, "/World/Cloth", np.linspace(-0.5 * L, 0.5 * L, n), 0.8, (0.8, 0.2, 0.2))
     apply_particle_body(m.GetPrim(), cloth, thickness=1.0e-3, pinnedIndices=Vt.IntArray([0, n * (n - 1)]))
     c = UsdGeom.BasisCurves.Define(st, "/World/Rod")
     c.CreateTypeAttr(UsdGeom.Tokens.linear)
@@ -207,15 +214,7 @@ def water_on_cloth(name: str = "water_on_cloth.usda", size: float = 0.3, modulus
                                      density=1000.0, damping=0.01)
     dx, zc = 0.01, 0.1
     n = int(round(size / dx)) + 1
-    xs = np.linspace(0.0, size, n)
-    pts = np.array([[x, y, zc] for x in xs for y in xs])
-    quads = [(i * n + j, (i + 1) * n + j, (i + 1) * n + j + 1, i * n + j + 1) for i in range(n - 1) for j in range(n - 1)]
-    m = UsdGeom.Mesh.Define(st, "/World/Cloth")
-    m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
-    m.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
-    m.CreateFaceVertexIndicesAttr(Vt.IntArray([k for q in quads for k in q]))
-    m.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    m.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(0.85, 0.75, 0.3)]))
+    m = _grid_mesh(st, "/World/Cloth", np.linspace(0.0, size, n), zc, (0.85, 0.75, 0.3))
     edge = [i * n + j for i in range(n) for j in range(n) if i in (0, n - 1) or j in (0, n - 1)]
     apply_particle_body(m.GetPrim(), cloth, thickness=1.0e-3, pinnedIndices=Vt.IntArray(edge))
     cx, cy, cz = 0.06, 0.06, 0.08
