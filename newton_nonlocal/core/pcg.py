@@ -147,6 +147,8 @@ def _pcg_scalars(scal: wp.array[float], maxiter: int, ngroups: int, active: wp.a
             flag[0] = 1
         else:
             active[g] = 0
+            if ngroups == 1:  # one group writes the loop flag itself (several: cleared before, any sets it)
+                flag[0] = 0
     scal[b + _PAP] = 0.0
     scal[b + _RZN] = 0.0
     scal[b + _RR] = 0.0
@@ -291,6 +293,7 @@ class PCG:
         self.launch(_pcg_update, dim=n, inputs=[self.p, self.ap, self.diag_inv, self.scalars, g, G, self.active, S],
                     outputs=[x, self.r, self.z, self.parts], device=dev)
         self._fold(_RR, _RZN)
-        self.flag.zero_()
+        if G > 1:
+            self.flag.zero_()
         self.launch(_pcg_scalars, dim=G, inputs=[self.scalars, self.maxiter, G, self.active, self.flag], device=dev)
         self.launch(_pcg_direction, dim=n, inputs=[self.z, self.scalars, g, G, self.active, self.p], device=dev)
