@@ -21,7 +21,7 @@ from .authoring import (
     pin_particles,
 )
 from .core.effects import free_unused_model_buffers
-from .coupling import ParticleMirror
+from .coupling import ParticleMirror, couple_with_rigid
 from .materials import (
     CLOTH,
     RUBBER,
@@ -41,6 +41,7 @@ __all__ = [
     "CLOTH",
     "PARTICLE_MATERIALS",
     "ParticleMirror",
+    "couple_with_rigid",
     "RUBBER",
     "SAND",
     "WATER",

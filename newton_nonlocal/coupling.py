@@ -16,6 +16,10 @@ and its push goes back into the other state's ``particle_f`` (:meth:`ParticleMir
     mirror.push(sph, cloth_state)
     vbd.step(cloth_state, cloth_next, control, contacts, dt)
 
+Rigid bodies and robots go either through the lagged loop (:func:`newton_nonlocal.scenes.lagged_rigid_step`: two
+models, ``collect_body_wrenches``) or through Newton's own coupler, :class:`SolverCoupledProxy`, on one model
+(:func:`couple_with_rigid` builds it; the hooks are in :mod:`newton_nonlocal.core.coupler`).
+
 Peridynamic bodies need none of this: :class:`~newton_nonlocal.SolverProjectivePeridynamics` moves only its own
 particles, so it shares the fluid's model (docs/sph.md, "Particles of other solvers").
 """
@@ -25,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-__all__ = ["ParticleMirror"]
+__all__ = ["ParticleMirror", "couple_with_rigid"]
 
 
 @wp.kernel
@@ -119,3 +123,47 @@ class ParticleMirror:
                              "effect is off: Config.particle_coupling = False, or a 2D fluid)")
         wp.launch(_push, dim=len(self._source_np), inputs=[self._forces, self.source, self.target],
                   outputs=[other_state.particle_f], device=dev)
+
+
+def couple_with_rigid(model, particles, rigid, *, bodies=None, joints=None, iterations: int = 2,
+                      rigid_substeps: int = 1, relaxation: float = 1.0, in_place: bool = False):
+    """Newton's :class:`~newton.solvers.experimental.coupled.SolverCoupledProxy` over one ``model`` that holds
+    particles and rigid bodies: the entry ``"rigid"`` (factory ``rigid(view)``, e.g.
+    ``lambda v: newton.solvers.SolverFeatherstone(v)``) owns ``bodies`` and ``joints`` (default: all), the entry
+    ``"particles"`` (factory ``particles(view)`` returning a solver of this package, or any particle solver the
+    coupler supports, e.g. Newton's ``SolverImplicitMPM`` with ``in_place=True`` as in Newton's own coupled MPM
+    example) owns every particle, and the bodies are proxies of the particle solver (lagged mode; the particle solver
+    gets no proxy contacts: ours see the bodies through their signed distances). ``rigid_substeps``: substeps of
+    the rigid entry per step.
+
+    ``iterations`` proxy passes per step (default 2): the rigid solver steps with the particles' push of the last
+    pass, the particles step against the bodies, and their push is harvested (``relaxation``: the coupler's fixed
+    under-relaxation of that push). With 2 passes a step is the lagged loop of
+    :func:`newton_nonlocal.scenes.lagged_rigid_step` (measured: the plate on sand follows it to 1e-6 m); with 1 the
+    push reaches the rigid solver one step later (the plate keeps bouncing at +-0.1 m/s; docs/peridynamics.md,
+    "Newton's couplers"). Step it like any solver: ``coupler.step(state_0, state_1, control, contacts, dt)`` with
+    the rigid solver's contacts (e.g. ``newton.CollisionPipeline(model, soft_contact_max=0)``).
+    """
+    from newton.solvers.experimental.coupled import SolverCoupledProxy
+
+    bodies = list(range(model.body_count)) if bodies is None else [int(b) for b in bodies]
+    joints = list(range(model.joint_count)) if joints is None else [int(j) for j in joints]
+    if model.particle_count == 0:
+        raise ValueError("couple_with_rigid: the model has no particles (the particle solver's entry would be "
+                         "empty)")
+    if not bodies:
+        raise ValueError("couple_with_rigid: the model has no rigid bodies to couple")
+    return SolverCoupledProxy(
+        model=model,
+        entries=[
+            SolverCoupledProxy.Entry(name="rigid", solver=rigid, bodies=bodies, joints=joints,
+                                     substeps=int(rigid_substeps)),
+            SolverCoupledProxy.Entry(name="particles", solver=particles,
+                                     particles=list(range(model.particle_count)), in_place=bool(in_place)),
+        ],
+        coupling=SolverCoupledProxy.Config(
+            proxies=[SolverCoupledProxy.Proxy(source="rigid", destination="particles", bodies=bodies, mode="lagged",
+                                              proxy_relaxation=float(relaxation),
+                                              collision_pipeline=lambda _view: None)],
+            iterations=int(iterations)),
+    )

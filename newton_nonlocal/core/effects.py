@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import warp as wp
 
-__all__ = ["Effect", "Pipeline", "free_unused_model_buffers"]
+__all__ = ["Effect", "Pipeline", "free_unused_model_buffers", "owned_arrays"]
 
 
 class Effect:
@@ -86,25 +86,36 @@ def free_unused_model_buffers(model, *, keep_particle_grid: bool = False,
     return tuple(released)
 
 
-def solver_memory(solver, pipeline, model, n: int, refs=()) -> dict:
-    """Device bytes a solver and its effects own, each array counted once (an array an effect shares with the
-    solver, a model array the solver refers to, or one of ``refs`` (arrays of a state it holds a reference to), is
-    not counted twice or at all)."""
+def _owned(solver, pipeline, model, refs=()):
+    """``(holder, array)`` for every array a solver and its effects own, each once (``holder``: the solver or an
+    effect; arrays of the model and ``refs`` are skipped)."""
     seen = model_array_ptrs(model) | {a.ptr for a in refs if isinstance(a, wp.array) and a.ptr is not None}
     objs: set[int] = {id(solver), id(solver.model), id(pipeline), id(getattr(solver, "config", None))}
-
-    def count(holder) -> int:
-        total = 0
+    for holder in [solver, *pipeline.effects]:
         for a in _arrays(holder, objs):
             key = a.ptr if a.ptr is not None else id(a)
             if key in seen:
                 continue
             seen.add(key)
-            total += a.capacity
-        return total
+            yield holder, a
 
-    own = count(solver)
-    per_effect = {e.name: count(e) for e in pipeline.effects}
+
+def owned_arrays(solver, pipeline, model, refs=()) -> list:
+    """The device arrays a solver and its effects own (not the model's, not ``refs``), each once."""
+    return [a for _, a in _owned(solver, pipeline, model, refs)]
+
+
+def solver_memory(solver, pipeline, model, n: int, refs=()) -> dict:
+    """Device bytes a solver and its effects own, each array counted once (an array an effect shares with the
+    solver, a model array the solver refers to, or one of ``refs`` (arrays of a state it holds a reference to), is
+    not counted twice or at all)."""
+    own = 0
+    per_effect = {e.name: 0 for e in pipeline.effects}
+    for holder, a in _owned(solver, pipeline, model, refs):
+        if holder is solver:
+            own += a.capacity
+        else:
+            per_effect[holder.name] += a.capacity
     total = own + sum(per_effect.values())
     return {"solver": own, "effects": per_effect, "total": total, "per_particle": total / max(n, 1)}
 

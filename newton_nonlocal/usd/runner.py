@@ -24,7 +24,7 @@ import time
 import numpy as np
 import warp as wp
 
-__all__ = ["SceneRunner"]
+__all__ = ["SceneRunner", "apply_authored_joint_positions"]
 
 
 class SceneRunner:
@@ -95,42 +95,9 @@ class SceneRunner:
         self.wall = 0.0
 
     def _authored_joint_positions(self) -> dict:
-        """Initial positions of revolute and prismatic joints from ``PhysicsJointStateAPI``
-        (``state:angular:physics:position`` [deg], ``state:linear:physics:position`` [m]) on their USD prims, which
-        Newton's ``add_usd`` leaves at 0 (an ankle authored at 55 deg with limits 30-100 deg would otherwise start
-        outside its limits and be snapped in). Sets ``rigid_model.joint_q`` (every world) and returns
-        ``{joint prim path: value}`` [rad or m]."""
-        import math
-
-        import newton
-
-        stage = self.scene.stage
-        labels = list(getattr(self.rigid_model, "joint_label", []) or [])
-        if stage is None or not labels:
-            return {}
-        types = self.rigid_model.joint_type.numpy()
-        q_start = self.rigid_model.joint_q_start.numpy()
-        q = self.rigid_model.joint_q.numpy()
-        found = {}
-        for j, path in enumerate(labels):
-            if int(types[j]) not in (int(newton.JointType.REVOLUTE), int(newton.JointType.PRISMATIC)):
-                continue
-            prim = stage.GetPrimAtPath(path) if isinstance(path, str) and path.startswith("/") else None
-            if prim is None or not prim.IsValid():
-                continue
-            angular = int(types[j]) == int(newton.JointType.REVOLUTE)
-            attr = prim.GetAttribute("state:angular:physics:position" if angular else "state:linear:physics:position")
-            if not attr or not attr.HasAuthoredValue():
-                continue
-            v = float(attr.Get())
-            v = math.radians(v) if angular else v
-            if not math.isfinite(v):
-                raise ValueError(f"{path}: {attr.GetName()} = {attr.Get()!r} is not finite")
-            q[q_start[j]] = v
-            found[path] = v
-        if found:
-            self.rigid_model.joint_q.assign(q)
-        return found
+        """Initial joint positions authored with ``PhysicsJointStateAPI`` (:func:`apply_authored_joint_positions`),
+        applied to the rigid model."""
+        return apply_authored_joint_positions(self.scene.stage, self.rigid_model)
 
     @staticmethod
     def _replicated(builder, worlds: int):
@@ -209,3 +176,41 @@ class SceneRunner:
     def nan_particles(self) -> int:
         q = self.state.particle_q.numpy()
         return int(np.count_nonzero(~np.all(np.isfinite(q), axis=1)))
+
+
+def apply_authored_joint_positions(stage, model) -> dict:
+    """Initial positions of revolute and prismatic joints from ``PhysicsJointStateAPI``
+    (``state:angular:physics:position`` [deg], ``state:linear:physics:position`` [m]) on their USD prims, which
+    Newton's ``add_usd`` leaves at 0 (an ankle authored at 55 deg with limits 30-100 deg would otherwise start
+    outside its limits and be snapped in). Sets ``model.joint_q`` (every world; joints are matched by their
+    ``joint_label``, the prim path) and returns ``{joint prim path: value}`` [rad or m]."""
+    import math
+
+    import newton
+
+    labels = list(getattr(model, "joint_label", []) or [])
+    if stage is None or not labels:
+        return {}
+    types = model.joint_type.numpy()
+    q_start = model.joint_q_start.numpy()
+    q = model.joint_q.numpy()
+    found = {}
+    for j, path in enumerate(labels):
+        if int(types[j]) not in (int(newton.JointType.REVOLUTE), int(newton.JointType.PRISMATIC)):
+            continue
+        prim = stage.GetPrimAtPath(path) if isinstance(path, str) and path.startswith("/") else None
+        if prim is None or not prim.IsValid():
+            continue
+        angular = int(types[j]) == int(newton.JointType.REVOLUTE)
+        attr = prim.GetAttribute("state:angular:physics:position" if angular else "state:linear:physics:position")
+        if not attr or not attr.HasAuthoredValue():
+            continue
+        v = float(attr.Get())
+        v = math.radians(v) if angular else v
+        if not math.isfinite(v):
+            raise ValueError(f"{path}: {attr.GetName()} = {attr.Get()!r} is not finite")
+        q[q_start[j]] = v
+        found[path] = v
+    if found:
+        model.joint_q.assign(q)
+    return found

@@ -12,9 +12,9 @@ import numpy as np
 import warp as wp
 from newton import Model, ModelBuilder
 from newton.solvers import SolverBase
-from newton.solvers.experimental.coupled import CouplingInterface
 
 from ...core.boundary import add_wrench, build_shape_set, predict_body_poses, touches_dynamic_body
+from ...core.coupler import CouplerHooks, entry_hint
 from ...core.effects import Effect, Pipeline, solver_memory
 from ...core.neighbors import CellGrid
 from ...materials import drucker_prager_constants
@@ -478,7 +478,7 @@ class _Ctx:
     body_q: wp.array
 
 
-class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
+class SolverProjectivePeridynamics(SolverBase, CouplerHooks):
     """Elastic solids, shells (cloth) and rods with the projective peridynamics of He 2017, ch. 5.3.
 
     The elastic energy is stored on particle pairs of a horizon (eq. 112): a deviatoric part that compares each
@@ -728,7 +728,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         if self.particle_count == 0:
             raise ValueError(
                 "SolverProjectivePeridynamics: the model has no peridynamic particles; add a body with "
-                "newton_nonlocal.add_elastic_box(...), add_elastic_mesh, add_cloth_grid or add_rod"
+                "newton_nonlocal.add_elastic_box(...), add_elastic_mesh, add_cloth_grid or add_rod" + entry_hint(model)
             )
         q = model.particle_q.numpy()
         bad = np.where(pd & ~np.all(np.isfinite(q), axis=1))[0]
@@ -1213,6 +1213,7 @@ class SolverProjectivePeridynamics(SolverBase, CouplingInterface):
         self.validate_observables(observables, contacts)
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"SolverProjectivePeridynamics.step: dt must be a positive finite time [s], got {dt!r}")
+        self._coupler_begin_step()
         if state_out is not state_in:
             wp.copy(state_out.particle_q, state_in.particle_q)
             wp.copy(state_out.particle_qd, state_in.particle_qd)

@@ -11,10 +11,10 @@ import numpy as np
 import warp as wp
 from newton import Model, ModelBuilder
 from newton.solvers import SolverBase
-from newton.solvers.experimental.coupled import CouplingInterface
 
 from ...core.boundary import build_shape_set, prototype_tables, touches_dynamic_body
 from ...core.kernels import pair_weight_np
+from ...core.coupler import CouplerHooks, entry_hint
 from ...core.effects import Effect, Pipeline, solver_memory
 from ...core.neighbors import NeighborList
 from ...core.pcg import PCG, world_groups
@@ -576,7 +576,7 @@ class _Ctx:
     f: wp.array
 
 
-class SolverNonlocalSPH(SolverBase, CouplingInterface):
+class SolverNonlocalSPH(SolverBase, CouplerHooks):
     """Incompressible SPH with the nonlocal (pair-staggered) variational pressure projection.
 
     Implements He 2017, ch. 4.3: mass and velocity are redistributed onto particle pairs (eq. 79-82), the
@@ -826,6 +826,7 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         if self.fluid_count == 0:
             raise ValueError(
                 "SolverNonlocalSPH: the model has no fluid particles; add fluid with newton_nonlocal.add_fluid_box(...)"
+                + entry_hint(model)
             )
         q = model.particle_q.numpy()
         bad = np.where(fluid & ~np.all(np.isfinite(q), axis=1))[0]
@@ -1129,6 +1130,7 @@ class SolverNonlocalSPH(SolverBase, CouplingInterface):
         self.validate_observables(observables, contacts)
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"SolverNonlocalSPH.step: dt must be a positive finite time [s], got {dt!r}")
+        self._coupler_begin_step()
         dev = self.device
         if state_out is not state_in:
             wp.copy(state_out.particle_q, state_in.particle_q)

@@ -1,0 +1,161 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The hooks of Newton's experimental couplers (``newton.solvers.experimental.coupled``) shared by both solvers.
+
+Inside :class:`~newton.solvers.experimental.coupled.SolverCoupledProxy` a particle solver of this package is the
+*destination* of body proxies (the bodies a rigid solver owns) and of particle proxies (the particles of a Newton
+cloth solver). The coupler's generic hooks assume a destination that integrates its proxies: it rewinds the
+lagged feedback and gravity out of the proxies' force inputs, lets the destination move them, and reads the
+feedback back as their momentum change. Neither solver here integrates bodies or foreign particles: it sees them as
+moving boundaries at the pose and twist the coupler synced from the source, and it sums their reaction itself
+(the ``body_reaction`` and ``particle_solids`` effects). So
+
+* the body rewind takes the lagged feedback and gravity out of each proxy's *twist* (the coupler syncs the
+  source's end-of-step twist, which already holds them), so the particles see the body move as in the lagged loop
+  (:func:`newton_nonlocal.scenes.lagged_rigid_step`): at its start-of-step pose, with the twist of the other forces
+  only; the particle rewind is the coupler's own (it already works on velocities);
+* the harvest hooks *set* each proxy's feedback to the reaction the last step measured (a mean force [N] and a
+  torque about the centre of mass [N m], world frame), the same numbers :meth:`collect_body_wrenches` and
+  :meth:`collect_particle_forces` add for the lagged loop;
+* with proxy ``iterations > 1`` the coupler restarts a step from its input state; a solver's own history (plastic
+  reference positions, broken bonds, wave and mixing fields, warm starts...) is then saved at the start of the
+  first pass and put back before each restart (one copy of every array the solver owns: opt-in by the coupler,
+  nothing is saved otherwise).
+
+See docs/peridynamics.md, "Newton's couplers".
+"""
+
+from __future__ import annotations
+
+import warp as wp
+from newton.solvers.experimental.coupled import CouplingInterface
+
+from .effects import owned_arrays
+
+__all__ = ["CouplerHooks", "entry_hint"]
+
+
+def entry_hint(model) -> str:
+    """A hint for error messages when ``model`` is the view a Newton coupler gives one of its entries."""
+    from newton.solvers.experimental.coupled import ModelView
+
+    if isinstance(model, ModelView):
+        return (" (this model is the view of a SolverCoupled entry: list the solver's particles in "
+                "SolverCoupled.Entry(particles=...), e.g. newton_nonlocal.couple_with_rigid)")
+    return ""
+
+
+@wp.kernel
+def _rewind_proxy_twist(local_to_global: wp.array[int], coupling_forces: wp.array[wp.spatial_vector],
+                        gravity: wp.array[wp.vec3], body_q: wp.array[wp.transform], inv_mass: wp.array[float],
+                        inv_inertia: wp.array[wp.mat33], dt: float, body_qd: wp.array[wp.spatial_vector]):
+    b = wp.tid()
+    g = local_to_global[b]
+    if g < 0 or inv_mass[b] == 0.0:
+        return
+    f = coupling_forces[g]
+    qd = body_qd[b]
+    r = wp.transform_get_rotation(body_q[b])
+    v = wp.spatial_top(qd) - dt * (inv_mass[b] * wp.spatial_top(f) + gravity[b])
+    w = wp.spatial_bottom(qd) - dt * wp.quat_rotate(r, inv_inertia[b] * wp.quat_rotate_inv(r, wp.spatial_bottom(f)))
+    body_qd[b] = wp.spatial_vector(v, w)
+
+
+@wp.kernel
+def _set_proxy_wrench(impulse: wp.array[wp.spatial_vector], timer: wp.array[float], local_to_global: wp.array[int],
+                      out: wp.array[wp.spatial_vector]):
+    b = wp.tid()
+    g = local_to_global[b]
+    if g >= 0:
+        out[g] = impulse[b] / timer[2]
+
+
+@wp.kernel
+def _set_proxy_particle_force(reaction: wp.array[wp.vec3], timer: wp.array[float], local_to_global: wp.array[int],
+                              out: wp.array[wp.vec3]):
+    i = wp.tid()
+    g = local_to_global[i]
+    if g >= 0:
+        out[g] = reaction[i] / timer[2]
+
+
+class CouplerHooks(CouplingInterface):
+    """:class:`CouplingInterface` hooks for a particle solver that does not integrate its proxies (module docstring).
+
+    A solver using it provides ``self.model``, ``self.device``, ``self.pipeline`` (effects ``body_reaction`` with an
+    ``impulse`` array and, optionally, ``particle_solids`` with a ``reaction`` array, both summed over a step) and
+    ``self._timer`` (``timer[2]``: the last step's dt), and calls :meth:`_coupler_begin_step` at the start of
+    ``step``.
+    """
+
+    _restart_pairs: list | None = None
+    _restarting: bool = False
+
+    # ------------------------------------------------------------------ proxies
+    def _zero_source(self, n: int, dtype):
+        cache = self.__dict__.setdefault("_coupler_zeros", {})
+        key = (dtype, n)
+        if key not in cache:
+            cache[key] = wp.zeros(max(n, 1), dtype=dtype, device=self.device)
+        return cache[key]
+
+    def coupling_rewind_proxy_body(self, body_local_to_proxy_global, state, coupling_forces,
+                                   body_gravity_acceleration, dt):
+        """Take the lagged feedback ``coupling_forces`` [N, N m] and gravity out of each proxy body's twist in
+        ``state.body_qd`` (over ``dt`` [s], with the proxy's mass and inertia in this solver's model)."""
+        n = body_local_to_proxy_global.shape[0]
+        if n == 0 or dt <= 0.0:
+            return
+        m = self.model
+        wp.launch(_rewind_proxy_twist, dim=n,
+                  inputs=[body_local_to_proxy_global, coupling_forces, body_gravity_acceleration, state.body_q,
+                          m.body_inv_mass, m.body_inv_inertia, float(dt)], outputs=[state.body_qd], device=self.device)
+
+    def coupling_harvest_proxy_wrenches(self, body_local_to_proxy_global, out_body_f, *, body_qd_before, state,
+                                        state_out, contacts, dt):
+        """Set each proxy body's feedback to the particles' mean wrench of the last step (0 when none touch it)."""
+        del body_qd_before, state, state_out, contacts, dt
+        n = body_local_to_proxy_global.shape[0]
+        if n == 0:
+            return
+        eff = self.pipeline.get("body_reaction")
+        impulse = eff.impulse if eff is not None else self._zero_source(n, wp.spatial_vector)
+        wp.launch(_set_proxy_wrench, dim=n, inputs=[impulse, self._timer, body_local_to_proxy_global],
+                  outputs=[out_body_f], device=self.device)
+
+    def coupling_harvest_proxy_particle_forces(self, particle_local_to_proxy_global, out_particle_f, *,
+                                               particle_qd_before, state, state_out, contacts, dt):
+        """Set each proxy particle's feedback to the fluid's mean push of the last step (0 without the
+        ``particle_solids`` effect)."""
+        del particle_qd_before, state, state_out, contacts, dt
+        n = particle_local_to_proxy_global.shape[0]
+        if n == 0:
+            return
+        eff = self.pipeline.get("particle_solids")
+        reaction = eff.reaction if eff is not None else self._zero_source(n, wp.vec3)
+        wp.launch(_set_proxy_particle_force, dim=n, inputs=[reaction, self._timer, particle_local_to_proxy_global],
+                  outputs=[out_particle_f], device=self.device)
+
+    # ------------------------------------------------------------------ restarts
+    def coupling_notify_iteration_restarts(self, enabled: bool) -> None:
+        """With restarts possible, keep one copy of every array the solver owns (its history) to put back."""
+        if not enabled:
+            self._restart_pairs = None
+            return
+        own = owned_arrays(self, self.pipeline, self.model)
+        self._restart_pairs = [(a, wp.empty_like(a)) for a in own if a.size > 0]
+
+    def coupling_notify_input_state_update(self, state, flags, *, iteration_restart: bool = False,
+                                           dt: float = 0.0) -> None:
+        """Before a restarted pass, restore the history saved at the start of the step (public state arrays are
+        read fresh every step, so other updates need nothing)."""
+        del state, flags
+        if iteration_restart and dt > 0.0 and self._restart_pairs:
+            for live, saved in self._restart_pairs:
+                wp.copy(live, saved)
+            self._restarting = True
+
+    def _coupler_begin_step(self) -> None:
+        if self._restart_pairs and not self._restarting:
+            for live, saved in self._restart_pairs:
+                wp.copy(saved, live)
+        self._restarting = False
