@@ -397,6 +397,46 @@ def sand_bed_with_plate(*, plate_density: float = 5000.0, drop: float = 0.0005, 
     return b
 
 
+SCOOP_HALF = 0.04
+"""Half the inner width and length of the scoop of :func:`add_scoop` [m]."""
+
+
+def add_scoop(builder, position, *, wall_height: float = 0.04, thickness: float = 0.008, open_front: bool = False):
+    """A kinematic scoop of box primitives (``is_kinematic``, massless shapes): a bottom plate whose top face is at
+    ``position`` [m] (its centre), walls ``wall_height`` [m] tall and ``thickness`` [m] thick around a
+    ``2 SCOOP_HALF`` square, open at the top and, with ``open_front``, at its +x side. The caller drives the body's
+    pose and twist. Returns the body index."""
+    a, t, hw = SCOOP_HALF, 0.5 * thickness, 0.5 * wall_height
+    x, y, z = (float(c) for c in position)
+    body = builder.add_body(xform=wp.transform((x, y, z - t), wp.quat_identity()), is_kinematic=True,
+                            label="scoop")
+    cfg = newton.ModelBuilder.ShapeConfig(density=0.0)
+    boxes = [((0.0, 0.0, 0.0), (a + 2 * t, a + 2 * t, t)), ((-a - t, 0.0, t + hw), (t, a + 2 * t, hw)),
+             ((0.0, -a - t, t + hw), (a, t, hw)), ((0.0, a + t, t + hw), (a, t, hw))]
+    if not open_front:
+        boxes.append(((a + t, 0.0, t + hw), (t, a + 2 * t, hw)))
+    for c, h in boxes:
+        builder.add_shape_box(body, xform=wp.transform(c, wp.quat_identity()), hx=h[0], hy=h[1], hz=h[2], cfg=cfg)
+    return body
+
+
+def tank_with_scoop(*, spacing: float = 0.01, depth: float = 0.06, width: float = 0.24):
+    """Water ``depth`` [m] deep in a ``width`` x 0.12 m tank (the ground and four walls) and a closed scoop
+    (:func:`add_scoop`) above its centre, the bottom plate's top 2 cm above the water. Returns ``(builder, scoop
+    body)`` (examples/example_scoop.py)."""
+    b = newton.ModelBuilder()
+    W, D = float(width), 0.12
+    body = add_scoop(b, (0.5 * W, 0.5 * D, depth + 0.02))
+    add_fluid_box(b, lower=(0.0, 0.0, 0.0), upper=(W, D, depth), spacing=spacing, material=WATER_INVISCID)
+    b.add_ground_plane()
+    t = 0.02
+    _wall(b, (-t, 0.5 * D, depth), (t, 0.5 * D + 2 * t, depth + 0.05), "wall_x0")
+    _wall(b, (W + t, 0.5 * D, depth), (t, 0.5 * D + 2 * t, depth + 0.05), "wall_x1")
+    _wall(b, (0.5 * W, -t, depth), (0.5 * W, t, depth + 0.05), "wall_y0")
+    _wall(b, (0.5 * W, D + t, depth), (0.5 * W, t, depth + 0.05), "wall_y1")
+    return b, body
+
+
 def lagged_rigid_step(particle_solver, rigid_solver, particle_state, rigid_states, control, wrench, dt: float):
     """One step of the lagged two-way loop (Newton's MPM coupling example): the particle solver steps (bodies at
     their twist), its push on the bodies goes into ``wrench``, the rigid solver steps with it, and the new body

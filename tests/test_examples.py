@@ -26,6 +26,7 @@ EXAMPLES = [
     ("example_viscoelastic_slump.py", ["--num-frames", "72"]),
     ("example_water_on_cloth.py", ["--num-frames", "30"]),
     ("example_robot_in_sand.py", ["--num-frames", "160", "--spacing-scale", "2", "--stand", "0.15", "--squat-hz", "2"]),
+    ("example_scoop.py", ["--num-frames", "84"]),
 ]
 
 

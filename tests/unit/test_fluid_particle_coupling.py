@@ -276,7 +276,9 @@ def test_particle_mirror_copies_states_and_returns_the_push():
 @pytest.mark.xfail(strict=True, reason="a light Newton cloth (SolverVBD, 0.012 kg) under 0.24 kg of water flaps: the "
                    "lagged force exchange is the partitioned added-mass instability (sag 1.6 / 0.1 / 1.9 / 0 cm in "
                    "the first frames, 3-21 fluid particles through, mean push 0.76-0.95 W; measured 2026-12-15); the "
-                   "stiff peridynamic cloth of the test above carries it")
+                   "stiff peridynamic cloth of the test above carries it. Inside Newton's SolverCoupledProxy (the "
+                   "cloth particles as proxies of the fluid, 2026-12-25) it flaps too: 59 / 35 / 22 particles through "
+                   "in 30 frames with 1 / 2 / 4 (Aitken) proxy passes")
 def test_water_rests_on_a_newton_vbd_cloth():
     from newton_nonlocal.coupling import ParticleMirror
 
