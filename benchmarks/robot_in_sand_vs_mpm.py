@@ -23,7 +23,8 @@ first, which compiles), and the ratio to the MPM run. No experimental reference:
 each other and with Terzaghi's bearing capacity only in words (docs/benchmarks.md).
 
     python3 benchmarks/robot_in_sand_vs_mpm.py [--device cuda:0] [--frames 240] [--spacing-scale 1]
-                                              [--voxel-scale 1] [--out out/benchmarks] [--docs]
+                                              [--voxel-scale 1] [--pd-iterations N] [--pd-substeps N]
+                                              [--runs mpm lagged coupler] [--out out/benchmarks] [--docs]
 
 Writes ``robot_in_sand_vs_mpm.{json,csv,png}`` (``--docs``: JSON to docs/data/ with the device in its name and the
 plot to docs/img/).
@@ -52,12 +53,19 @@ MPM_MU = 2.0 * math.sqrt(3.0) * _S / (3.0 - _S)  # our compression-matched cone 
 G = 9.81
 
 
-def _import(spacing_scale: float):
+def _import(a):
     from newton_nonlocal.usd import import_usd
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the plasticity substeps advice
-        return import_usd(str(SCENE), spacing_scale=spacing_scale)
+        scene = import_usd(str(SCENE), spacing_scale=a.spacing_scale)
+    if a.pd_iterations:
+        scene.pd_config.iterations = int(a.pd_iterations)
+    if a.pd_substeps:
+        scene.pd_config.substeps = int(a.pd_substeps)
+    if a.fps:
+        scene.settings["fps"] = float(a.fps)
+    return scene
 
 
 def _torso(model) -> int:
@@ -110,7 +118,7 @@ def _drive(name, model, frame, state_of, frames: int, dt: float, extra: dict) ->
 def run_ours_lagged(a) -> dict:
     from newton_nonlocal.usd import SceneRunner
 
-    scene = _import(a.spacing_scale)
+    scene = _import(a)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         runner = SceneRunner(scene, a.device)
@@ -155,7 +163,7 @@ def _coupled(a, scene, model, particles, *, passes: int, in_place: bool):
 def run_ours_coupler(a) -> dict:
     import newton_nonlocal as nn
 
-    scene = _import(a.spacing_scale)
+    scene = _import(a)
     model = scene.builder.finalize(a.device)
     nn.free_unused_model_buffers(model)
     cfg = scene.pd_config
@@ -170,7 +178,7 @@ def run_ours_coupler(a) -> dict:
 def run_mpm_coupler(a) -> dict:
     from newton.solvers import SolverImplicitMPM
 
-    scene = _import(a.spacing_scale)
+    scene = _import(a)
     ours = scene.builder
     b = scene.rigid_builder  # the robot, walls and ground without our grains (this import is not used again)
     SolverImplicitMPM.register_custom_attributes(b)
@@ -191,9 +199,12 @@ def run_mpm_coupler(a) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--device", default=None)
-    ap.add_argument("--frames", type=int, default=240)
+    ap.add_argument("--frames", type=int, default=240, help="frames to run (1 s at the scene's 240 fps)")
     ap.add_argument("--spacing-scale", type=float, default=1.0)
     ap.add_argument("--voxel-scale", type=float, default=1.0)
+    ap.add_argument("--pd-iterations", type=int, default=0, help="override the scene's pd:iterations (0: keep)")
+    ap.add_argument("--pd-substeps", type=int, default=0, help="override the scene's peridynamics substeps (0: keep)")
+    ap.add_argument("--fps", type=float, default=0.0, help="override the scene's frame rate (0: keep 240)")
     ap.add_argument("--runs", nargs="+", default=["mpm", "lagged", "coupler"])
     ap.add_argument("--out", default="out/benchmarks")
     ap.add_argument("--docs", action="store_true")
