@@ -140,3 +140,61 @@ def test_coupler_bad_input():
     nn.add_elastic_box(b, lower=(0, 0, 0), upper=(0.03, 0.03, 0.03), spacing=0.01, material=nn.RUBBER)
     with pytest.raises(ValueError, match="no rigid bodies"):
         nn.couple_with_rigid(b.finalize("cpu"), _pd(), _semi)
+
+
+def test_robot_in_sand_through_the_coupler_follows_the_player():
+    """An articulated robot through the coupler: the bundled ant scene (``robot_in_sand.usda`` at twice its spacing,
+    800 grains; Featherstone with the scene's 4 substeps owns the 9 links and 8 joints, our solver the sand) against
+    the USD player's lagged loop, 96 frames of 1/240 s of landing: the torso's height agrees within 3 mm every frame
+    (measured 1.5 mm) and neither run collapses (benchmarks/robot_in_sand_vs_mpm.py runs both to rest)."""
+    from pathlib import Path
+
+    from newton_nonlocal.usd import SceneRunner, import_usd
+    from newton_nonlocal.usd.runner import apply_authored_joint_positions
+
+    scene_path = str(Path(__file__).resolve().parents[2] / "examples" / "scenes" / "robot_in_sand.usda")
+
+    def imported():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the plasticity substeps advice
+            return import_usd(scene_path, spacing_scale=2.0)
+
+    def torso(model):
+        return next(i for i, lab in enumerate(model.body_label) if lab.endswith("torso"))
+
+    scene = imported()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        runner = SceneRunner(scene, "cpu")
+    k = torso(runner.rigid_model)
+    z_player = []
+    for _ in range(96):
+        runner.step()
+        z_player.append(float(runner.state.body_q.numpy()[k][2]))
+
+    scene = imported()
+    model = scene.builder.finalize("cpu")
+    apply_authored_joint_positions(scene.stage, model)
+    cfg = scene.pd_config
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        coupler = nn.couple_with_rigid(model, lambda v: nn.SolverProjectivePeridynamics(v, cfg),
+                                       lambda v: newton.solvers.SolverFeatherstone(v),
+                                       rigid_substeps=int(scene.settings["rigidSubsteps"]))
+    s0, s1 = model.state(), model.state()
+    newton.eval_fk(model, model.joint_q, model.joint_qd, s0)
+    control = model.control()
+    pipeline = newton.CollisionPipeline(model, soft_contact_max=0)
+    contacts = pipeline.contacts()
+    k = torso(model)
+    z_coupler = []
+    for _ in range(96):
+        s0.clear_forces()
+        pipeline.collide(s0, contacts)
+        coupler.step(s0, s1, control, contacts, 1.0 / 240.0)
+        s0, s1 = s1, s0
+        z_coupler.append(float(s0.body_q.numpy()[k][2]))
+    assert np.all(np.isfinite(s0.particle_q.numpy()))
+    dz = np.abs(np.array(z_player) - np.array(z_coupler))
+    assert dz.max() < 3.0e-3, dz.max()
+    assert min(z_coupler) > 0.6 and min(z_player) > 0.6
