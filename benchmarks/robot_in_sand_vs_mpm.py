@@ -147,15 +147,10 @@ def _coupled(a, scene, model, particles, *, passes: int, in_place: bool):
     def frame():
         states[0].clear_forces()
         pipeline.collide(states[0], contacts)
-        coupler.step(states[0], states[1], control, contacts, dt)
+        coupler.step(states[0], states[0] if in_place else states[1], control, contacts, dt)
         if not in_place:
             states.reverse()
 
-    if in_place:
-        def frame():  # noqa: F811 - the in-place form of Newton's example
-            states[0].clear_forces()
-            pipeline.collide(states[0], contacts)
-            coupler.step(states[0], states[0], control, contacts, dt)
     wp.synchronize()
     return frame, (lambda: states[0]), dt
 

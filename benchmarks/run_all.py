@@ -343,13 +343,15 @@ def compose(log: list[str]) -> Path:
             lines.append(f"| {name} | {100 * e:.1f} % | {c:.1f} | {ratio:.2f} | {'**P**' if p else ''} |")
     if (DATA / "coupling_cost.csv").exists():
         rows = _rows(DATA / "coupling_cost.csv")
-        pts = [(f"{float(r['steps_per_s']):.0f} steps/s", float(r["rest_wrench_error"]), float(r["wall_s_per_sim_s"]),
+        pts = [(f"{r.get('path', 'lagged')}, {float(r['steps_per_s']):.0f} steps/s", float(r["rest_wrench_error"]),
+                float(r["wall_s_per_sim_s"]),
                 float(r["impact_energy_ratio"]), float(r["rest_speed"])) for r in rows]
-        lines += ["", "## SolverProjectivePeridynamics: two-way coupling with a rigid body (lagged loop)", "",
+        lines += ["", "## SolverProjectivePeridynamics: two-way coupling with a rigid body (lagged loop, coupler)", "",
                   "Error: |mean wrench / weight - 1| of a 0.25 kg box at rest on a rubber pad after 1 s; also its "
                   "speed then, and the largest box energy over its release energy when it hits the pad at 2 m/s "
                   "(above 1: the coupling added energy) (`benchmarks/coupling_cost.py`, the scenes of "
-                  "`tests/unit/test_pd_body_coupling.py`). The knob is the step rate of the loop. Cost: wall time per "
+                  "`tests/unit/test_pd_body_coupling.py`). The knobs are the step rate of the lagged loop and the proxy passes of "
+                  "the same pair inside Newton's `SolverCoupledProxy` (`coupler xN`). Cost: wall time per "
                   "simulated second of the resting case. **P** marks the Pareto front of error and cost.", "",
                   "![coupling accuracy vs cost](img/coupling_cost.png)", "",
                   "| setting | wrench error | rest speed | impact E / E0 | wall / sim s | Pareto |",

@@ -26,6 +26,8 @@ See docs/peridynamics.md, "Newton's couplers".
 
 from __future__ import annotations
 
+from typing import Any
+
 import warp as wp
 from newton.solvers.experimental.coupled import CouplingInterface
 
@@ -61,21 +63,21 @@ def _rewind_proxy_twist(local_to_global: wp.array[int], coupling_forces: wp.arra
 
 
 @wp.kernel
-def _set_proxy_wrench(impulse: wp.array[wp.spatial_vector], timer: wp.array[float], local_to_global: wp.array[int],
-                      out: wp.array[wp.spatial_vector]):
-    b = wp.tid()
-    g = local_to_global[b]
-    if g >= 0:
-        out[g] = impulse[b] / timer[2]
-
-
-@wp.kernel
-def _set_proxy_particle_force(reaction: wp.array[wp.vec3], timer: wp.array[float], local_to_global: wp.array[int],
-                              out: wp.array[wp.vec3]):
+def _set_proxy_feedback(source: wp.array[Any], has_source: int, timer: wp.array[float],
+                        local_to_global: wp.array[int], out: wp.array[Any]):
+    """``out[global] = source[local] / dt`` (the step's mean force or wrench); 0 without a source (``source`` is then
+    any array of the right type and is not read)."""
     i = wp.tid()
     g = local_to_global[i]
     if g >= 0:
-        out[g] = reaction[i] / timer[2]
+        if has_source != 0:
+            out[g] = source[i] / timer[2]
+        else:
+            out[g] = out.dtype(0.0)
+
+
+for _dtype in (wp.vec3, wp.spatial_vector):  # both overloads up front: the module hash does not depend on use order
+    wp.overload(_set_proxy_feedback, {"source": wp.array[_dtype], "out": wp.array[_dtype]})
 
 
 class CouplerHooks(CouplingInterface):
@@ -91,12 +93,16 @@ class CouplerHooks(CouplingInterface):
     _restarting: bool = False
 
     # ------------------------------------------------------------------ proxies
-    def _zero_source(self, n: int, dtype):
-        cache = self.__dict__.setdefault("_coupler_zeros", {})
-        key = (dtype, n)
-        if key not in cache:
-            cache[key] = wp.zeros(max(n, 1), dtype=dtype, device=self.device)
-        return cache[key]
+    def _set_feedback(self, effect: str, field: str, local_to_global, out) -> None:
+        """Set the proxies' feedback ``out`` to the array ``field`` of effect ``effect`` (summed over the last step)
+        divided by its dt, or to 0 when the effect does not run."""
+        n = local_to_global.shape[0]
+        if n == 0:
+            return
+        eff = self.pipeline.get(effect)
+        src = getattr(eff, field) if eff is not None else out
+        wp.launch(_set_proxy_feedback, dim=n, inputs=[src, int(eff is not None), self._timer, local_to_global],
+                  outputs=[out], device=self.device)
 
     def coupling_rewind_proxy_body(self, body_local_to_proxy_global, state, coupling_forces,
                                    body_gravity_acceleration, dt):
@@ -114,26 +120,14 @@ class CouplerHooks(CouplingInterface):
                                         state_out, contacts, dt):
         """Set each proxy body's feedback to the particles' mean wrench of the last step (0 when none touch it)."""
         del body_qd_before, state, state_out, contacts, dt
-        n = body_local_to_proxy_global.shape[0]
-        if n == 0:
-            return
-        eff = self.pipeline.get("body_reaction")
-        impulse = eff.impulse if eff is not None else self._zero_source(n, wp.spatial_vector)
-        wp.launch(_set_proxy_wrench, dim=n, inputs=[impulse, self._timer, body_local_to_proxy_global],
-                  outputs=[out_body_f], device=self.device)
+        self._set_feedback("body_reaction", "impulse", body_local_to_proxy_global, out_body_f)
 
     def coupling_harvest_proxy_particle_forces(self, particle_local_to_proxy_global, out_particle_f, *,
                                                particle_qd_before, state, state_out, contacts, dt):
         """Set each proxy particle's feedback to the fluid's mean push of the last step (0 without the
         ``particle_solids`` effect)."""
         del particle_qd_before, state, state_out, contacts, dt
-        n = particle_local_to_proxy_global.shape[0]
-        if n == 0:
-            return
-        eff = self.pipeline.get("particle_solids")
-        reaction = eff.reaction if eff is not None else self._zero_source(n, wp.vec3)
-        wp.launch(_set_proxy_particle_force, dim=n, inputs=[reaction, self._timer, particle_local_to_proxy_global],
-                  outputs=[out_particle_f], device=self.device)
+        self._set_feedback("particle_solids", "reaction", particle_local_to_proxy_global, out_particle_f)
 
     # ------------------------------------------------------------------ restarts
     def coupling_notify_iteration_restarts(self, enabled: bool) -> None:

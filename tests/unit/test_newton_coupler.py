@@ -198,3 +198,20 @@ def test_robot_in_sand_through_the_coupler_follows_the_player():
     dz = np.abs(np.array(z_player) - np.array(z_coupler))
     assert dz.max() < 3.0e-3, dz.max()
     assert min(z_coupler) > 0.6 and min(z_player) > 0.6
+
+
+def test_harvest_sets_zero_feedback_without_the_effect():
+    """A solver without the effect that measures a push (a fluid without other particles, no dynamic body) sets the
+    proxies' feedback to 0 (the coupler's lagged value must not survive) and leaves unmapped rows alone."""
+    b = newton.ModelBuilder()
+    nn.add_fluid_box(b, lower=(0, 0, 0), upper=(0.1, 0.1, 0.1), spacing=0.02, material=nn.WATER)
+    s = nn.SolverNonlocalSPH(b.finalize("cpu"))
+    assert "particle_solids" not in s.active_effects and "body_reaction" not in s.active_effects
+    f = wp.array(np.ones((3, 3), np.float32), dtype=wp.vec3, device="cpu")
+    s.coupling_harvest_proxy_particle_forces(wp.array([2, -1, 0], dtype=int, device="cpu"), f, particle_qd_before=None,
+                                             state=None, state_out=None, contacts=None, dt=0.01)
+    np.testing.assert_array_equal(f.numpy(), [[0, 0, 0], [1, 1, 1], [0, 0, 0]])
+    w = wp.array(np.ones((2, 6), np.float32), dtype=wp.spatial_vector, device="cpu")
+    s.coupling_harvest_proxy_wrenches(wp.array([1], dtype=int, device="cpu"), w, body_qd_before=None, state=None,
+                                      state_out=None, contacts=None, dt=0.01)
+    np.testing.assert_array_equal(w.numpy(), [[1] * 6, [0] * 6])
