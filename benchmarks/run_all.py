@@ -21,6 +21,8 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
     (``docs/data/granular_cost.csv``, ``docs/img/granular_cost.png``);
 4e. ``mixing_cost.py``: miscible fluids, the interface against Fick's closed form for four spacings
     (``docs/data/mixing_cost.csv``, ``docs/img/mixing_cost.png``);
+4e2. ``viscous_cost.py``: the viscosity against the Taylor-Green vortex (card 4) and start-up Poiseuille and Couette
+    flow (card 5) for spacings and particle-order knobs (``docs/data/viscous_cost.csv``, ``docs/img/viscous_cost.png``);
 4f. ``coupling_cost.py``: the peridynamics-rigid lagged coupling against its step rate (a box at rest on a pad:
     wrench error; a 2 m/s impact: energy gained) (``docs/data/coupling_cost.csv``, ``docs/img/coupling_cost.png``);
 4f2. ``pd_contact_cost.py --docs``: the peridynamic body-body contact's ``contact_tolerance`` against its passes and
@@ -108,6 +110,10 @@ def run_studies(out: Path) -> list[str]:
     shutil.copy(out / "mixing_cost.csv", DATA / "mixing_cost.csv")
     shutil.copy(out / "mixing_cost.png", IMG / "mixing_cost.png")
     log.append(f"mixing_cost.py: {w:.0f} s")
+    w = _run("viscous_cost.py", [], out)
+    shutil.copy(out / "viscous_cost.csv", DATA / "viscous_cost.csv")
+    shutil.copy(out / "viscous_cost.png", IMG / "viscous_cost.png")
+    log.append(f"viscous_cost.py: {w:.0f} s")
     w = _run("coupling_cost.py", [], out)
     shutil.copy(out / "coupling_cost.csv", DATA / "coupling_cost.csv")
     shutil.copy(out / "coupling_cost.png", IMG / "coupling_cost.png")
@@ -299,6 +305,36 @@ def compose(log: list[str]) -> Path:
                   "front.", "", "![mixing accuracy vs cost](img/mixing_cost.png)", "",
                   "| setting | RMS error | wall / sim s | Pareto |", "|---|---|---|---|"]
         lines += _pareto_lines(pts, lambda e, c: f"{e:.4f} | {c:.2f} s", sort=False)
+    if (DATA / "viscous_cost.csv").exists():
+        rows = _rows(DATA / "viscous_cost.csv")
+        for case, title in (("taylor_green", "Taylor-Green vortex (card 4)"),
+                            ("poiseuille", "start-up Poiseuille flow (card 5)"),
+                            ("couette", "start-up Couette flow (card 5)")):
+            sel = [r for r in rows if r["case"] == case and r["error"] not in ("", "nan")]
+            if not sel:
+                continue
+            if case == "taylor_green":
+                text = ("Error: |fitted decay rate of the vortex's amplitude (the velocities projected on the closed-form "
+                        "mode) / 8 pi^2 nu - 1| over 0.2-1 s, 2D periodic unit square, Re = 100 "
+                        "(`benchmarks/viscous_cost.py`, `scenes.run_taylor_green`, `free_surface=False`); the L1 column "
+                        "is card 4's |u| error at 1 s. Knobs: the spacing and the particle-order settings (without "
+                        "redistribution the spurious motion grows: rows marked as such). ")
+                pts = [(f"{r['setting']}, {r['resolution']} across", float(r["error"]), float(r["wall_s_per_sim_s"]))
+                       for r in sel]
+                head = ["| setting | rate error | wall / sim s | Pareto |", "|---|---|---|---|"]
+            else:
+                text = ("Error: the largest relative error of the centreline speed at the card's four times "
+                        "(0.0225-0.225 s) against the series solution (Morris, Fox & Zhu 1997), plates 1 mm apart, "
+                        "periodic in x (`benchmarks/viscous_cost.py`, `scenes.run_channel_flow`, "
+                        "`free_surface=False, density_feedback=0`). Knob: the spacing (the substep follows the "
+                        "viscous limit 0.1 dx^2 / nu). ")
+                pts = [(f"{r['resolution']} across ({r['particles']} particles)", float(r["error"]),
+                        float(r["wall_s_per_sim_s"])) for r in sel]
+                head = ["| setting | centreline error | wall / sim s | Pareto |", "|---|---|---|---|"]
+            lines += ["", f"## SolverNonlocalSPH: {title}", "",
+                      text + "Cost: wall time per simulated second on the 2-core CPU. **P** marks the Pareto front.",
+                      "", "![viscosity accuracy vs cost](img/viscous_cost.png)", ""] + head
+            lines += _pareto_lines(pts, lambda e, c: f"{e:.4f} | {c:.1f} s", sort=False)
     if (DATA / "capillary_waves.csv").exists():
         rows = _rows(DATA / "capillary_waves.csv")
         pts = [(f"{r['setting']} ({r['particles']} particles)", abs(float(r["speed_error"])),

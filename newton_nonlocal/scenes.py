@@ -175,6 +175,166 @@ def run_fick(*, resolution: int = 20, diffusivity: float = 1.0e-4, seconds: floa
             "substeps_per_frame": s.stats()["substeps"], "solver": s, "state": st, "phi0": phi0, "phi": phi}
 
 
+def run_taylor_green(*, resolution: int = 50, reynolds: float = 100.0, seconds: float = 1.0,
+                     frame_dt: float | None = None, device="cpu", **config) -> dict:
+    """Validation card 4: the 2D Taylor-Green vortex (Taylor & Green 1937) in the periodic unit square (x-z plane,
+    ``Config.periodic`` on both axes), rho = 1 kg/m^3, U = 1 m/s, nu = 1 / ``reynolds``, no gravity, particles on a
+    ``resolution`` x ``resolution`` lattice, the closed-form velocity at t = 0 and no initial pressure (the solver
+    finds it). The closed form decays as ``exp(b t)``, ``b = -8 pi^2 nu``. Returns per frame the time, the
+    largest speed and the kinetic energy (arrays), the decay rate of the largest speed fitted over ``t >= 0.2 s``
+    (``rate``, [1/s]; card 4's measure), that of the vortex's amplitude (the least-squares projection of the
+    velocities on the closed-form mode, ``amplitude_rate``; spurious motion does not enter it), the RMS speed of what
+    is not the mode at the end (``noise``, [m/s]), the L1 error of the speed against the closed form at the end relative to its mean
+    (``l1``), its closed-form values, wall time and substeps. ``config``: :class:`SolverNonlocalSPH.Config`
+    fields. Frames of ``frame_dt`` [s] (default: 0.05 s, or 40 viscous substep limits 0.1 dx^2 / nu if shorter, so
+    that the substep cap is not reached)."""
+    L, U = 1.0, 1.0
+    nu = U * L / reynolds
+    dx = L / resolution
+    if frame_dt is None:
+        frame_dt = min(0.05, 40.0 * 0.1 * dx * dx / nu)
+    fluid = FluidMaterial(density=1.0, viscosity=nu, name="tg")
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    add_fluid_box(b, lower=(0.0, -0.5 * dx, 0.0), upper=(L, 0.5 * dx, L), spacing=dx, material=fluid, dimension=2)
+    m = b.finalize(device)
+    q = m.particle_q.numpy()
+    k = 2.0 * math.pi / L
+
+    def exact(q, t):
+        e = math.exp(-8.0 * math.pi**2 * nu * t / L**2)
+        u = -U * e * np.cos(k * q[:, 0]) * np.sin(k * q[:, 2])
+        w = U * e * np.sin(k * q[:, 0]) * np.cos(k * q[:, 2])
+        return np.stack([u, np.zeros_like(u), w], axis=1)
+
+    m.particle_qd.assign(exact(q, 0.0).astype(np.float32))
+    cfg = SolverNonlocalSPH.Config(dimension=2, periodic=((0.0, L), None, (0.0, L)), **config)
+    s = SolverNonlocalSPH(m, cfg)
+    st = m.state()
+    mass = m.particle_mass.numpy()
+    def measure(v, q):
+        mode = exact(q, 0.0)  # the vortex's shape at the particles' positions
+        return (float(np.max(np.linalg.norm(v, axis=1))), float(0.5 * np.sum(mass * np.sum(v**2, axis=1))),
+                float(np.sum(v * mode) / np.sum(mode * mode)))
+
+    t, rows, subs = [0.0], [measure(st.particle_qd.numpy(), q)], 0
+    frames = int(round(seconds / frame_dt))
+    wall = 0.0
+    for f in range(frames):
+        t0 = time.perf_counter()
+        s.step(st, st, None, None, frame_dt)
+        v = st.particle_qd.numpy()
+        wall += time.perf_counter() - t0
+        subs += s.stats()["substeps"]
+        t.append((f + 1) * frame_dt)
+        rows.append(measure(v, st.particle_q.numpy()))
+    t = np.array(t)
+    vmax, ek, amp = (np.array(c) for c in zip(*rows))
+    sel = t >= min(0.2, 0.5 * seconds)
+    rate = float(np.polyfit(t[sel], np.log(vmax[sel]), 1)[0])
+    amp_rate = float(np.polyfit(t[sel], np.log(np.maximum(amp[sel], 1e-30)), 1)[0])
+    q1 = st.particle_q.numpy()
+    sp, sp_ex = np.linalg.norm(st.particle_qd.numpy(), axis=1), np.linalg.norm(exact(q1, t[-1]), axis=1)
+    return {"t": t, "vmax": vmax, "ek": ek, "amplitude": amp, "rate": rate, "amplitude_rate": amp_rate,
+            "noise": float(np.sqrt(max(2.0 * ek[-1] / np.sum(mass) - amp[-1] ** 2 * 0.5, 0.0))),
+            "rate_exact": -8.0 * math.pi**2 * nu / L**2,
+            "l1": float(np.mean(np.abs(sp - sp_ex)) / np.mean(sp_ex)),
+            "ek_ratio_exact": float(math.exp(-16.0 * math.pi**2 * nu * t[-1] / L**2)),
+            "wall_s": wall, "wall_s_per_sim_s": wall / seconds, "particles": m.particle_count,
+            "substeps": subs, "solver": s, "state": st}
+
+
+CHANNEL_TIMES = (0.0225, 0.045, 0.1125, 0.225)
+"""Card 5's sample times [s] of the start-up flows (Morris, Fox & Zhu 1997)."""
+
+
+def channel_flow_reference(kind: str, y: np.ndarray, t: float, *, L: float = 1.0e-3, nu: float = 1.0e-6,
+                           F: float = 1.0e-4, V0: float = 1.25e-5, terms: int = 200) -> np.ndarray:
+    """Card 5's series solutions [m/s] at heights ``y`` [m] between plates at 0 and ``L`` and time ``t`` [s]
+    (``t = inf``: steady): Poiseuille start-up under the body force ``F`` [m/s^2], or Couette start-up with the top
+    plate at ``V0`` [m/s] (Morris, Fox & Zhu 1997, eq. 21-22)."""
+    y = np.asarray(y, dtype=np.float64)
+    if kind == "poiseuille":
+        u = F / (2.0 * nu) * y * (L - y)
+        if math.isfinite(t):
+            for n in range(terms):
+                m = 2 * n + 1
+                u -= (4.0 * F * L**2 / (nu * math.pi**3 * m**3) * np.sin(m * math.pi * y / L)
+                      * math.exp(-(m**2) * math.pi**2 * nu * t / L**2))
+        return u
+    if kind == "couette":
+        u = V0 * y / L
+        if math.isfinite(t):
+            for n in range(1, terms):
+                u += (2.0 * V0 / (n * math.pi) * (-1) ** n * np.sin(n * math.pi * y / L)
+                      * math.exp(-nu * n**2 * math.pi**2 * t / L**2))
+        return u
+    raise ValueError(f"channel_flow_reference: kind must be 'poiseuille' or 'couette', got {kind!r}")
+
+
+def run_channel_flow(kind: str = "poiseuille", *, resolution: int = 20, seconds: float = 0.5,
+                     times=CHANNEL_TIMES, frame_dt: float | None = None, device="cpu", **config) -> dict:
+    """Validation card 5 (Morris, Fox & Zhu 1997): 2D flow between plates at z = 0 and z = L = 1 mm (static boxes,
+    the top one kinematic and moving at V0 = 1.25e-5 m/s for ``kind="couette"``), periodic in x over L,
+    ``resolution`` particles across, water (rho = 1000 kg/m^3, nu = 1e-6 m^2/s), at rest at t = 0;
+    ``"poiseuille"`` is driven by a body force F = 1e-4 m/s^2 along x (as gravity). Channel full of fluid:
+    ``Config.free_surface = False``. Returns the centreline speed (mean over the particles within 0.75 spacings
+    of z = L / 2) at ``times`` and at the end, the closed forms there (:func:`channel_flow_reference`), the
+    profile error at the end (``linf``: the largest |u - u_ref| over all particles relative to the closed form's
+    peak, with u_ref at ``seconds``), the slip (the wall-nearest layer's speed against the closed form there,
+    extrapolated to the wall: ``slip`` relative to the peak), wall time and substeps. Frames of at most ``frame_dt``
+    [s] (default: 7.5 ms, or 40 viscous substep limits 0.1 dx^2 / nu if shorter: the substeps follow that limit, at
+    most ``max_substeps`` per frame). ``config``:
+    :class:`SolverNonlocalSPH.Config` fields."""
+    if kind not in ("poiseuille", "couette"):
+        raise ValueError(f"run_channel_flow: kind must be 'poiseuille' or 'couette', got {kind!r}")
+    L, nu, F, V0 = 1.0e-3, 1.0e-6, 1.0e-4, 1.25e-5
+    dx = L / resolution
+    if frame_dt is None:
+        frame_dt = min(0.0075, 40.0 * 0.1 * dx * dx / nu)
+    b = newton.ModelBuilder(gravity=(F if kind == "poiseuille" else 0.0, 0.0, 0.0))
+    add_fluid_box(b, lower=(0.0, -0.5 * dx, 0.0), upper=(L, 0.5 * dx, L), spacing=dx,
+                  material=FluidMaterial(density=1000.0, viscosity=1000.0 * nu, name="water"), dimension=2)
+    half = (2.0 * L, 0.5, 0.25 * L)
+    _wall(b, (0.5 * L, 0.0, -half[2]), half, "bottom_plate")
+    top = b.add_body(xform=wp.transform((0.5 * L, 0.0, L + half[2]), wp.quat_identity()), is_kinematic=True,
+                     label="top_plate")
+    b.add_shape_box(top, hx=half[0], hy=half[1], hz=half[2], cfg=newton.ModelBuilder.ShapeConfig(density=0.0))
+    m = b.finalize(device)
+    cfg = SolverNonlocalSPH.Config(dimension=2, periodic=((0.0, L), None, None), free_surface=False, **config)
+    s = SolverNonlocalSPH(m, cfg)
+    st = m.state()
+    if kind == "couette":
+        qd = st.body_qd.numpy()
+        qd[top] = (V0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        st.body_qd.assign(qd)
+    peak = F * L**2 / (8.0 * nu) if kind == "poiseuille" else V0
+    marks = sorted(float(t) for t in times if t < seconds) + [float(seconds)]
+    t, wall, subs, centre = 0.0, 0.0, 0, []
+    z0 = m.particle_q.numpy()[:, 2]
+    mid = np.abs(z0 - 0.5 * L) < 0.75 * dx  # the layer(s) nearest the centreline
+    for tm in marks:
+        frames = max(int(math.ceil((tm - t) / frame_dt - 1e-9)), 1)
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            s.step(st, st, None, None, (tm - t) / frames)
+            subs += s.stats()["substeps"]
+        wp.synchronize()
+        wall += time.perf_counter() - t0
+        t = tm
+        centre.append(float(np.mean(st.particle_qd.numpy()[mid, 0])))
+    q, v = st.particle_q.numpy(), st.particle_qd.numpy()
+    ref = channel_flow_reference(kind, q[:, 2], seconds, L=L, nu=nu, F=F, V0=V0)
+    low = z0 < dx
+    slip = float(np.mean(v[low, 0] - ref[low])) / peak
+    return {"times": np.array(marks), "centre": np.array(centre),
+            "centre_ref": np.array([float(channel_flow_reference(kind, np.array([0.5 * L]), tm, L=L, nu=nu, F=F,
+                                                                   V0=V0)[0]) for tm in marks]),
+            "linf": float(np.max(np.abs(v[:, 0] - ref)) / peak), "slip": slip, "peak": peak,
+            "z": q[:, 2], "u": v[:, 0], "u_ref": ref, "max_vz": float(np.max(np.abs(v[:, 2]))),
+            "wall_s": wall, "wall_s_per_sim_s": wall / seconds, "particles": m.particle_count, "substeps": subs,
+            "solver": s, "state": st}
+
+
 WATER = FluidMaterial(density=1000.0, viscosity=1.0e-3, surface_tension=0.0728, name="water")
 """Water with its surface tension (0.0728 N/m at 20 C)."""
 

@@ -334,6 +334,66 @@ def table_lookup(table: wp.array[wp.vec4], d: float, h: float) -> wp.vec4:
     return table[i] * (1.0 - f) + table[i + 1] * f
 
 
+def prototype_lattice(spacing: float, h: float, dim: int):
+    """The prototype particle's neighbours: lattice offsets ``g`` ``(n, dim)`` [m] within ``0 < r < h``, their
+    distances ``r`` and pair weights ``w`` (:func:`~newton_nonlocal.core.kernels.pair_weight_np`), float64."""
+    m = int(math.ceil(h / spacing)) + 1
+    r1 = np.arange(-m, m + 1, dtype=np.float64) * spacing
+    g = np.stack(np.meshgrid(*([r1] * dim), indexing="ij"), axis=-1).reshape(-1, dim)
+    r = np.linalg.norm(g, axis=1)
+    keep = (r > 1e-12) & (r < h)
+    g, r = g[keep], r[keep]
+    return g, r, pair_weight_np(r, h, dim)
+
+
+def viscosity_scale(spacing: float, h: float, dim: int) -> float:
+    """Calibration ``C`` of the Morris viscous pair force (SPH ``pair_morris_force``) on the prototype lattice.
+
+    The pair sum ``sum_j C V w_j / (r_j^2 + 0.01 h^2) (v_j - v_i)`` (``w = -r W'``, ``V = spacing^dim``) of a smooth
+    field is, to second order on a cubic lattice, ``C V sum_j w y_x^2 / (r^2 + 0.01 h^2)`` times the Laplacian of
+    ``v`` (odd moments vanish, the second moment is isotropic); ``C`` makes that factor 1. About 1.04 in 2D at
+    h = 2.2 spacings (the cubic spline's sum, not its integral)."""
+    g, r, w = prototype_lattice(spacing, h, dim)
+    return float(1.0 / (spacing**dim * np.sum(w * g[:, 0] ** 2 / (r**2 + 0.01 * h * h))))
+
+
+def wall_viscosity_table(spacing: float, h: float, dim: int, size: int = TABLE_SIZE) -> np.ndarray:
+    """No-slip wall table of the Morris viscosity (SPH ``wall_viscosity``): for a planar solid at distance ``d``
+    (``d = linspace(0, h, size)``), ``T(d) = C V sum_ghosts beta w / (r^2 + 0.01 h^2)`` over the prototype's
+    lattice offsets inside the solid, ``C`` = :func:`viscosity_scale`, ``V = spacing^dim`` [1/m^2].
+
+    The ghosts carry the velocity extrapolated through the wall (Morris, Fox & Zhu 1997): a ghost at depth ``d_B``
+    behind the wall has ``v_i - v_ghost = beta (v_i - v_s)``, ``beta = 1 + d_B / max(d, spacing / 2)``, which is
+    exact for a linear shear that vanishes at the wall, so the fluid and ghost sums together give zero viscous force
+    in Couette flow. The particle's viscous acceleration from the wall is then ``-2 nu T(d) (v_i - v_s)``. Averaged
+    over one spacing in ``d``, as :func:`prototype_tables`."""
+    g, r, w = prototype_lattice(spacing, h, dim)
+    c = viscosity_scale(spacing, h, dim) * spacing**dim * w / (r**2 + 0.01 * h * h)
+    yn = g[:, -1]
+    sub = (np.arange(64) + 0.5) / 64.0 - 0.5
+    out = np.zeros(size)
+    for k, d in enumerate(np.linspace(0.0, h, size)):
+        acc = 0.0
+        for u in d + sub * spacing:
+            inside = yn < -u
+            depth = -yn[inside] - u
+            acc += np.sum(c[inside] * (1.0 + depth / max(u, 0.5 * spacing)))
+        out[k] = acc / len(sub)
+    return out
+
+
+@wp.func
+def scalar_table_lookup(table: wp.array[float], d: float, h: float) -> float:
+    """Linear interpolation of a scalar wall table over ``d in [0, h]`` (0 beyond ``h``)."""
+    if d >= h:
+        return 0.0
+    n = table.shape[0]
+    u = wp.max(d, 0.0) / h * float(n - 1)
+    i = wp.min(int(u), n - 2)
+    f = u - float(i)
+    return table[i] * (1.0 - f) + table[i + 1] * f
+
+
 def prototype_tables(spacing: float, h: float, dim: int, size: int = TABLE_SIZE):
     """Neighbourhood sums of the full-neighbourhood prototype particle (thesis eq. 85, 88).
 
@@ -351,16 +411,7 @@ def prototype_tables(spacing: float, h: float, dim: int, size: int = TABLE_SIZE)
         ``(alpha0, A0, w0, table)`` with ``table`` of shape ``(size, 4)`` (float64) sampled at
         ``d = linspace(0, h, size)``.
     """
-    m = int(math.ceil(h / spacing)) + 1
-    r1 = np.arange(-m, m + 1, dtype=np.float64) * spacing
-    if dim == 3:
-        g = np.stack(np.meshgrid(r1, r1, r1, indexing="ij"), axis=-1).reshape(-1, 3)
-    else:
-        g = np.stack(np.meshgrid(r1, r1, indexing="ij"), axis=-1).reshape(-1, 2)
-    r = np.linalg.norm(g, axis=1)
-    keep = (r > 1e-12) & (r < h)
-    g, r = g[keep], r[keep]
-    w = pair_weight_np(r, h, dim)
+    g, r, w = prototype_lattice(spacing, h, dim)
     alpha0 = float(np.sum(w))
     A0 = float(np.sum(w / r**2))
     w0 = float(pair_weight_np(np.array([0.0]), h, dim)[0])

@@ -18,12 +18,87 @@ from __future__ import annotations
 
 import warp as wp
 
-__all__ = ["CellGrid", "NeighborList", "build_neighbor_list", "cell_bucket", "cell_of"]
+__all__ = ["CellGrid", "NeighborList", "Periodic", "build_neighbor_list", "cell_bucket", "cell_of", "min_image",
+           "open_cells", "periodic_cells"]
 
 
 @wp.func
 def cell_of(x: wp.vec3, inv_cell: float) -> wp.vec3i:
     return wp.vec3i(int(wp.floor(x[0] * inv_cell)), int(wp.floor(x[1] * inv_cell)), int(wp.floor(x[2] * inv_cell)))
+
+
+@wp.struct
+class Periodic:
+    """The cell lattice of a domain that may be periodic along some axes.
+
+    ``period[a] > 0``: axis ``a`` wraps with that length [m] from ``lo[a]``, and holds ``nc[a] >= 3`` cells of
+    ``period[a] / nc[a] >= radius`` each; ``period[a] = 0``: open (cells of the search radius, ``nc[a] = 0``).
+    ``inv[a]`` is the number of cells per metre along ``a``."""
+
+    lo: wp.vec3
+    inv: wp.vec3
+    nc: wp.vec3i
+    period: wp.vec3
+
+
+@wp.func
+def min_image(d: wp.vec3, period: wp.vec3) -> wp.vec3:
+    """The shortest periodic image of the separation ``d`` [m] (axes with ``period[a] = 0`` are left alone)."""
+    r = d
+    for a in range(3):
+        L = period[a]
+        if L > 0.0:
+            r[a] = d[a] - L * wp.floor(d[a] / L + 0.5)
+    return r
+
+
+@wp.func
+def _cell(x: wp.vec3, pc: Periodic) -> wp.vec3i:
+    c = wp.vec3i(int(wp.floor((x[0] - pc.lo[0]) * pc.inv[0])), int(wp.floor((x[1] - pc.lo[1]) * pc.inv[1])),
+                 int(wp.floor((x[2] - pc.lo[2]) * pc.inv[2])))
+    return _wrap(c, pc)
+
+
+@wp.func
+def _wrap(c: wp.vec3i, pc: Periodic) -> wp.vec3i:
+    r = c
+    for a in range(3):
+        n = pc.nc[a]
+        if n > 0:
+            r[a] = ((c[a] % n) + n) % n
+    return r
+
+
+_OPEN: dict[float, Periodic] = {}
+
+
+def open_cells(inv_cell: float) -> Periodic:
+    """The open lattice of :func:`cell_of` (cells of ``1 / inv_cell`` [m]; the same cells, bit for bit)."""
+    pc = _OPEN.get(float(inv_cell))
+    if pc is None:
+        pc = Periodic()
+        pc.lo, pc.inv, pc.nc, pc.period = wp.vec3(0.0), wp.vec3(float(inv_cell)), wp.vec3i(0), wp.vec3(0.0)
+        _OPEN[float(inv_cell)] = pc
+    return pc
+
+
+def periodic_cells(radius: float, periodic=None) -> Periodic:
+    """The :class:`Periodic` lattice for a search ``radius`` [m]; ``periodic``: per axis ``(lower, upper)`` [m] or
+    None (open), or None for a domain open along every axis (then the cells are those of :func:`cell_of`)."""
+    if not periodic or all(span is None for span in periodic):
+        return open_cells(1.0 / float(radius))
+    pc = Periodic()
+    lo, inv, nc, period = [0.0] * 3, [1.0 / float(radius)] * 3, [0] * 3, [0.0] * 3
+    for a, span in enumerate(periodic or (None, None, None)):
+        if span is None:
+            continue
+        L = float(span[1]) - float(span[0])
+        n = int(L // float(radius))
+        if n < 3:
+            raise ValueError(f"periodic axis {a}: the period {L} m must hold at least 3 search radii ({radius} m)")
+        lo[a], inv[a], nc[a], period[a] = float(span[0]), n / L, n, L
+    pc.lo, pc.inv, pc.nc, pc.period = wp.vec3(*lo), wp.vec3(*inv), wp.vec3i(*nc), wp.vec3(*period)
+    return pc
 
 
 @wp.func
@@ -38,34 +113,35 @@ def clear_heads(head: wp.array[wp.int32]):
 
 
 @wp.kernel
-def insert_particles(x: wp.array[wp.vec3], active: wp.array[wp.int32], world: wp.array[wp.int32], inv_cell: float,
+def insert_particles(x: wp.array[wp.vec3], active: wp.array[wp.int32], world: wp.array[wp.int32], pc: Periodic,
                      mask: int, head: wp.array[wp.int32], nxt: wp.array[wp.int32]):
     i = wp.tid()
     if active[i] == 0:
         nxt[i] = -1
         return
-    b = cell_bucket(cell_of(x[i], inv_cell), world[i], mask)
+    b = cell_bucket(_cell(x[i], pc), world[i], mask)
     nxt[i] = wp.atomic_exch(head, b, i)
 
 
 @wp.func
-def _walk(head: wp.array[wp.int32], nxt: wp.array[wp.int32], mask: int, inv_cell: float, x: wp.array[wp.vec3],
+def _walk(head: wp.array[wp.int32], nxt: wp.array[wp.int32], mask: int, pc: Periodic, x: wp.array[wp.vec3],
           world: wp.array[wp.int32], i: int, r2: float, nbr: wp.array[wp.int32], base: int, cap: int) -> int:
-    """Visit the neighbours of particle ``i`` closer than ``sqrt(r2)`` (27 cells, same world, each once) and write the
-    first ``cap`` of them to ``nbr[base:]`` (``cap = 0``: count only). Returns how many there are."""
+    """Visit the neighbours of particle ``i`` closer than ``sqrt(r2)`` (27 cells, same world, each once; across
+    periodic axes at their nearest image) and write the first ``cap`` of them to ``nbr[base:]`` (``cap = 0``: count
+    only). Returns how many there are."""
     xi = x[i]
     wi = world[i]
-    ci = cell_of(xi, inv_cell)
+    ci = _cell(xi, pc)
     n = int(0)
     for dz in range(-1, 2):
         for dy in range(-1, 2):
             for dx in range(-1, 2):
-                c = wp.vec3i(ci[0] + dx, ci[1] + dy, ci[2] + dz)
+                c = _wrap(wp.vec3i(ci[0] + dx, ci[1] + dy, ci[2] + dz), pc)
                 j = head[cell_bucket(c, wi, mask)]
                 while j >= 0:
                     xj = x[j]
-                    if j != i and world[j] == wi and wp.length_sq(xj - xi) < r2:
-                        cj = cell_of(xj, inv_cell)
+                    if j != i and world[j] == wi and wp.length_sq(min_image(xj - xi, pc.period)) < r2:
+                        cj = _cell(xj, pc)
                         if cj[0] == c[0] and cj[1] == c[1] and cj[2] == c[2]:
                             if n < cap:
                                 nbr[base + n] = j
@@ -84,7 +160,7 @@ def count_neighbors(
     head: wp.array[wp.int32],
     nxt: wp.array[wp.int32],
     mask: int,
-    inv_cell: float,
+    pc: Periodic,
     x: wp.array[wp.vec3],
     active: wp.array[wp.int32],
     world: wp.array[wp.int32],
@@ -105,7 +181,7 @@ def count_neighbors(
         count[i] = 0
         start[i] = 0
         return
-    n = _walk(head, nxt, mask, inv_cell, x, world, i, radius * radius, nbr, 0, 0)
+    n = _walk(head, nxt, mask, pc, x, world, i, radius * radius, nbr, 0, 0)
     s = wp.atomic_add(used, 0, n)
     keep = wp.max(wp.min(n, pool_size - s), 0)
     start[i] = wp.min(s, pool_size)
@@ -119,7 +195,7 @@ def build_neighbor_list(
     head: wp.array[wp.int32],
     nxt: wp.array[wp.int32],
     mask: int,
-    inv_cell: float,
+    pc: Periodic,
     x: wp.array[wp.vec3],
     active: wp.array[wp.int32],
     world: wp.array[wp.int32],
@@ -133,7 +209,7 @@ def build_neighbor_list(
     ``nbr[start[i] : start[i] + count[i]]``."""
     i = wp.tid()
     if active[i] != 0:
-        _walk(head, nxt, mask, inv_cell, x, world, i, radius * radius, nbr, start[i], count[i])
+        _walk(head, nxt, mask, pc, x, world, i, radius * radius, nbr, start[i], count[i])
 
 
 class CellGrid:
@@ -151,9 +227,14 @@ class CellGrid:
         self.next = wp.zeros(max(count, 1), dtype=wp.int32, device=device)
         self.device = device
 
-    def build(self, x: wp.array, active: wp.array, world: wp.array, inv_cell: float, launch=wp.launch):
+    def build(self, x: wp.array, active: wp.array, world: wp.array, inv_cell: float, launch=wp.launch,
+              cells: Periodic | None = None):
+        """Bucket the ``active`` particles by the cells of :func:`cell_of` (``cells``: a :class:`Periodic` lattice
+        instead, which then replaces ``inv_cell``)."""
+        if cells is None:
+            cells = open_cells(inv_cell)
         launch(clear_heads, dim=self.head.shape[0], inputs=[self.head], device=self.device)
-        launch(insert_particles, dim=x.shape[0], inputs=[x, active, world, float(inv_cell), self.mask],
+        launch(insert_particles, dim=x.shape[0], inputs=[x, active, world, cells, self.mask],
                outputs=[self.head, self.next], device=self.device)
 
 
@@ -192,14 +273,16 @@ class NeighborList:
         self.device = device
 
     def build(self, x: wp.array, active: wp.array, world: wp.array, radius: float, launch=wp.launch,
-              query: wp.array | None = None):
+              query: wp.array | None = None, cells: Periodic | None = None):
         """Lists of the ``active`` particles within ``radius`` [m] of each ``query`` particle (default: the
-        ``active`` ones; a separate ``query`` mask lists, e.g., the solid samples around each fluid particle)."""
-        inv_cell = 1.0 / float(radius)
+        ``active`` ones; a separate ``query`` mask lists, e.g., the solid samples around each fluid particle).
+        ``cells``: a periodic lattice from :func:`periodic_cells` for this ``radius`` (default: open)."""
+        if cells is None:
+            cells = open_cells(1.0 / float(radius))
         c = self.cells
-        c.build(x, active, world, inv_cell, launch=launch)
+        c.build(x, active, world, 1.0 / float(radius), launch=launch, cells=cells)
         launch(reset_pool, dim=1, inputs=[self.used], device=self.device)
-        args = [c.head, c.next, c.mask, inv_cell, x, active if query is None else query, world, radius]
+        args = [c.head, c.next, c.mask, cells, x, active if query is None else query, world, radius]
         launch(count_neighbors, dim=x.shape[0], inputs=[*args, self.pool_size],
                outputs=[self.start, self.n, self.used, self.overflow, self.nbr], device=self.device)
         launch(build_neighbor_list, dim=x.shape[0], inputs=[*args, self.start, self.n], outputs=[self.nbr],

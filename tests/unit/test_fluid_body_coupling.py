@@ -218,9 +218,13 @@ def test_floating_box_mean_draft_with_redistribution():
 def test_explicit_coupling_moves_the_box_during_the_step():
     """Explicit coupling of a light body (the floating box of card 9 (a), half water's density, with
     ``redistribution = 0.3``): with the box moving at its twist through the step's substeps
-    (``body_motion = "advance"``, the default) it stays in the water, mean draft 0.90 d over 0.2-1 s (std 0.19 d);
-    held at its start-of-step pose (``"hold"``) it was thrown out (draft -3.7 d at 0.2 s, measured)."""
+    (``body_motion = "advance"``, the default) it stays in the water; held at its start-of-step pose (``"hold"``) it
+    was thrown out (draft -3.7 d at 0.2 s, measured). The trajectory is chaotic, so the bounds are those of the
+    distinction, not of one run: the smallest draft after 5 frames and the mean over 0.2-1 s were 0.42 / 0.90 d
+    (2026-12-15 code), 0.76 / 1.00 with the fluid's viscosity 0.1 % higher; with the Morris viscosity and no-slip
+    walls (2026-12-25) -0.47 / 0.75 (a hop of 1.2 cm out of a splash), and 0.48 / 0.88 and 0.79 / 1.00 at -0.1 % /
+    +0.1 % viscosity."""
     r = _floating_box(100, coupling="explicit", redistribution=0.3)
     assert np.all(np.isfinite(r))
-    assert np.min(r[5:, 0]) > 0.3, np.min(r[5:, 0])
-    assert np.mean(r[20:, 0]) == pytest.approx(1.0, rel=0.15), np.mean(r[20:, 0])
+    assert np.min(r[5:, 0]) > -1.5, np.min(r[5:, 0])
+    assert np.mean(r[20:, 0]) == pytest.approx(1.0, rel=0.3), np.mean(r[20:, 0])

@@ -33,12 +33,16 @@ def _tank_column(dx):
 def test_sph_column_at_20_micrometre_spacing_matches_the_millimetre_one():
     """A 3D water column in a tank (6 x 6 x 10 particles), one step from rest with dt proportional to dx: the
     projection holds it the same way at dx = 2 mm and 20 um (measured at both: mean v_z 0.0018 g dt, top
-    pressure 0.953 rho g H); before the fix the 20 um column came out NaN."""
+    pressure 0.953 rho g H); before the fix the 20 um column came out NaN. Free-slip walls: with the no-slip walls
+    (default since 2026-12-25) water's viscosity holds the 20 um column at its walls (the wall term's rate 2 nu T
+    times dt is 0.048 half a spacing from a wall there, 0.00048 at 2 mm) and the top pressure is 0.928 instead of 0.953 rho g H, which is physics
+    (viscosity does not scale with dx), not the projection this test checks."""
     out = []
     for dx in (2.0e-3, 2.0e-5):
         m, H = _tank_column(dx)
         s = nn.SolverNonlocalSPH(m, nn.SolverNonlocalSPH.Config(density_tolerance=1e-7, relative_tolerance=0.0,
-                                                                density_feedback=0.0, max_pressure_iterations=400))
+                                                                density_feedback=0.0, max_pressure_iterations=400,
+                                                                no_slip=False))
         s0, s1 = m.state(), m.state()
         dt = 0.5 * dx
         s.step(s0, s1, None, None, dt)

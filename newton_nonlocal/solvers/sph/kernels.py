@@ -26,7 +26,8 @@ printed eq. (83) has the opposite sign of ``n_ij``.
 
 import warp as wp
 
-from ...core.boundary import ShapeSet, add_wrench, advance_pose, shape_query, shape_slot, shape_span, sweep_shape, table_lookup  # noqa: F401 (add_wrench: used by the solver)
+from ...core.boundary import ShapeSet, add_wrench, advance_pose, scalar_table_lookup, shape_query, shape_slot, shape_span, sweep_shape, table_lookup  # noqa: F401 (add_wrench: used by the solver)
+from ...core.neighbors import min_image
 from ...core.kernels import cubic_kernel, cubic_kernel_derivative, pair_weight, speed_max  # noqa: F401 (speed_max: used by the solver)
 
 
@@ -49,6 +50,28 @@ class Prototype:
     w0: float
     table: wp.array[wp.vec4]  # wall table (alpha_s, A_s, g_s, m_s) over d in [0, h]
     eps: float  # finite-difference step for shape normals [m]
+    period: wp.vec3  # periodic lengths per axis [m] (0: open; Config.periodic)
+    lo: wp.vec3  # lower corner of the periodic axes [m]
+    free_surface: int  # 0: no air anywhere (Config.free_surface = False)
+    visc_scale: float  # lattice calibration of the viscous pair force (core.boundary.viscosity_scale)
+    visc_table: wp.array[float]  # no-slip wall table of the viscosity over d in [0, h] (core.boundary.wall_viscosity_table)
+
+
+@wp.func
+def pair_d(d: wp.vec3, proto: Prototype) -> wp.vec3:
+    """The pair separation ``d`` [m] at its nearest periodic image (unchanged in an open domain)."""
+    return min_image(d, proto.period)
+
+
+@wp.func
+def periodic_wrap(x: wp.vec3, proto: Prototype) -> wp.vec3:
+    """The position ``x`` [m] moved by whole periods into ``[lo, lo + period)`` along the periodic axes."""
+    r = x
+    for a in range(3):
+        L = proto.period[a]
+        if L > 0.0:
+            r[a] = x[a] - L * wp.floor((x[a] - proto.lo[a]) / L)
+    return r
 
 
 @wp.struct
@@ -172,10 +195,10 @@ def viscosity_forces(
     timer: wp.array[float],
     v_star: wp.array[wp.vec3],
 ):
-    """Explicit Laplacian viscosity as antisymmetric pair forces (Monaghan 1997 / Morris 1997 form).
+    """Explicit Laplacian viscosity as antisymmetric pair forces (Morris, Fox & Zhu 1997), see :func:`pair_morris_force`.
 
-    ``F_ij = 2 (dim + 2) V^2 mu_ij (v_ij . x_ij) / (r^2 + 0.01 h^2) grad W_ij`` with ``V = dx^dim`` and the
-    arithmetic-mean viscosity; ``F_ji = -F_ij``, so linear momentum is conserved to round-off.
+    ``F_ij = -2 C V^2 mu_ij w_ij / (r^2 + 0.01 h^2) v_ij`` with ``V = dx^dim``, the arithmetic-mean viscosity and the
+    prototype calibration ``C = proto.visc_scale``; ``F_ji = -F_ij``, so linear momentum is conserved to round-off.
     """
     i = wp.tid()
     if active[i] == 0:
@@ -190,13 +213,98 @@ def viscosity_forces(
         mu = 0.5 * (mu_i + mat_viscosity[material[j]])
         if mu <= 0.0:
             continue
-        acc += pair_viscous_force(xi - x[j], vi - v[j], mu, V, proto)
+        acc += pair_morris_force(pair_d(xi - x[j], proto), vi - v[j], mu, V, proto)
     v_star[i] = v_star[i] + timer[1] * acc / mass[i]
+
+
+@wp.kernel
+def wall_viscosity(
+    x: wp.array[wp.vec3],
+    active: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    material: wp.array[wp.int32],
+    mat_viscosity: wp.array[float],
+    mass: wp.array[float],
+    shapes: ShapeSet,
+    proto: Prototype,
+    a_air: wp.array[float],
+    timer: wp.array[float],
+    has_impulse: int,
+    impulse: wp.array[wp.spatial_vector],
+    sub_impulse: wp.array[wp.spatial_vector],
+    v_star: wp.array[wp.vec3],
+):
+    """No-slip walls for the viscosity (``Config.no_slip``): every solid within the support pulls the particle's
+    velocity toward its own, ``dv/dt = -2 nu T(d) (v - v_s)`` with the ghost table ``T``
+    (:func:`~newton_nonlocal.core.boundary.wall_viscosity_table`, Morris et al. 1997), integrated implicitly
+    (``v' = (v + dt sum_k 2 nu T_k v_k) / (1 + dt sum_k 2 nu T_k)``, stable at any substep). The opposite impulse is
+    added to the body of each dynamic shape (``has_impulse``: the body-reaction effect runs), at the particle's
+    position. At the free surface the wall slips: the pull fades with :func:`surface_weight` of the air coefficient
+    ``a_air`` (the last one the pressure solve computed), so a contact line moves (no-slip there is the contact-line
+    singularity; with it the contact line of a pool at rest jittered and radiated capillary waves, measured)."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    m = mass[i]
+    V = wp.pow(proto.dx, float(proto.dim))
+    nu = mat_viscosity[material[i]] * V / m * (1.0 - surface_weight(a_air[i], proto.A0))
+    if nu <= 0.0:
+        return
+    xi = x[i]
+    wi = world[i]
+    dt = timer[1]
+    k_sum = float(0.0)
+    kv = wp.vec3(0.0)
+    for kk in range(shape_span(shapes, wi)):
+        k = shape_slot(shapes, wi, kk)
+        hit, d, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
+        if hit != 0:
+            c = 2.0 * nu * scalar_table_lookup(proto.visc_table, d, proto.h)
+            k_sum += c
+            kv += c * vs
+    if k_sum <= 0.0:
+        return
+    v1 = (v_star[i] + dt * kv) / (1.0 + dt * k_sum)
+    v_star[i] = v1
+    if has_impulse == 0:
+        return
+    for kk in range(shape_span(shapes, wi)):
+        k = shape_slot(shapes, wi, kk)
+        b = shapes.body[k]
+        if b < 0:
+            continue
+        hit, d, n, vs = shape_query(shapes, k, xi, wi, proto.h, proto.eps)
+        if hit != 0:
+            f = (m * dt * 2.0 * nu * scalar_table_lookup(proto.visc_table, d, proto.h)) * (v1 - vs)
+            com = wp.transform_point(shapes.body_q[b], shapes.body_com[b])
+            J = wp.spatial_vector(f, wp.cross(xi - com, f))
+            wp.atomic_add(impulse, b, J)
+            wp.atomic_add(sub_impulse, b, J)
+
+
+@wp.func
+def pair_morris_force(xij: wp.vec3, vij: wp.vec3, mu: float, V: float, proto: Prototype) -> wp.vec3:
+    """Viscous force [N] on i from j, the pair form of Morris, Fox & Zhu (1997), ``-2 C V^2 mu w / (r^2 + 0.01 h^2)
+    v_ij`` (``w = -r W'``). Its second-order part on a cubic lattice is ``C V sum w y_a^2 / (r^2 + eta^2)`` times
+    the Laplacian, whatever the flow's direction (the lattice's second moment is isotropic), and ``C``
+    (``proto.visc_scale``, :func:`~newton_nonlocal.core.boundary.viscosity_scale`) makes it exactly the
+    Laplacian there. (The projected form of :func:`pair_viscous_force` needs an isotropic fourth moment, which a
+    lattice at h = 2.2 dx does not have: measured on the 2D lattice, 1.20 x the viscous decay of the Taylor-Green
+    vortex and 0.72 x the viscous force of a shear flow u(z).)"""
+    r2 = wp.length_sq(xij)
+    if r2 < 1.0e-24:
+        return wp.vec3(0.0)
+    w = pair_weight(wp.sqrt(r2), proto.h, proto.dim)
+    return (-2.0 * proto.visc_scale * V * V * mu * w / (r2 + 0.01 * proto.h * proto.h)) * vij
 
 
 @wp.func
 def pair_viscous_force(xij: wp.vec3, vij: wp.vec3, mu: float, V: float, proto: Prototype) -> wp.vec3:
-    """Viscous force [N] on i from j of the pair form of :func:`viscosity_forces` (zero for coincident particles)."""
+    """Viscous force [N] on i from j in the projected pair form of Monaghan (1997), ``2 (dim + 2) V^2 mu (v_ij . x_ij)
+    / (r^2 + 0.01 h^2) grad W_ij``, along the pair (so it conserves angular momentum and leaves a rigid rotation
+    alone; zero for coincident particles). Used by the surface layer's numerical damping
+    (:func:`surface_viscosity`), whose strength was measured with it; the physical viscosity uses
+    :func:`pair_morris_force`."""
     r = wp.length(xij)
     if r < 1.0e-12:
         return wp.vec3(0.0)
@@ -277,21 +385,21 @@ def compute_weights(
     A_b = float(0.0)
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        r = wp.length(x[j] - xi)
+        r = wp.length(pair_d(x[j] - xi, proto))
         w = pair_weight(r, proto.h, proto.dim)
         alpha_b += w
         A_b += w / (r * r)
     if solids.count > 0:
         for k in range(solids.n[i]):
             j = solids.nbr[solids.start[i] + k]
-            r = wp.max(wp.length(x[j] - xi), 1.0e-3 * proto.dx)
+            r = wp.max(wp.length(pair_d(x[j] - xi, proto)), 1.0e-3 * proto.dx)
             w = solids.psi[j] * pair_weight(r, proto.h, proto.dim)
             alpha_b += w
             A_b += w / (r * r)
     alpha_s, A_s = _wall_sums(shapes, xi, world[i], proto)
     ah = wp.max(proto.alpha0, alpha_b)
     alpha_hat[i] = ah
-    a_air[i] = wp.max(proto.A0 - A_b - A_s, 0.0)
+    a_air[i] = float(proto.free_surface) * wp.max(proto.A0 - A_b - A_s, 0.0)
     rho0 = mat_density[material[i]]
     b_inv[i] = 1.0 / (rho0 * ah)
     ratio = (proto.w0 + alpha_b + alpha_s) / (proto.w0 + proto.alpha0)
@@ -385,7 +493,7 @@ def compute_rhs(
     A_b = float(0.0)
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        d = x[j] - xi
+        d = pair_d(x[j] - xi, proto)
         r = wp.length(d)
         w = pair_weight(r, proto.h, proto.dim)
         div += wp.dot(v_star[j] - vi, d) * w / (alpha_hat[j] * r * r)
@@ -397,7 +505,7 @@ def compute_rhs(
         # solid samples are ghosts like the walls' (flux 2 (v_s - v_i) . d w / r^2, no pressure unknown)
         for k in range(solids.n[i]):
             j = solids.nbr[solids.start[i] + k]
-            d = x[j] - xi
+            d = pair_d(x[j] - xi, proto)
             r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
             w = solids.psi[j] * pair_weight(r, proto.h, proto.dim)
             div += 2.0 * wp.dot(v_star[j] - vi, d) * w / (ah * r * r)
@@ -449,7 +557,7 @@ def pressure_matvec(
     acc = (AIR_DIRICHLET * a_air[i] + 1.0e-6 * proto.A0) * bi * si
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        r = wp.length(x[j] - xi)
+        r = wp.length(pair_d(x[j] - xi, proto))
         w = pair_weight(r, proto.h, proto.dim)
         acc += (bi + b_inv[j]) * w / (r * r) * (si - s[j])
     z[i] = alpha * acc + beta * y[i]
@@ -592,7 +700,7 @@ def apply_pressure(
     M_b = wp.mat33(0.0)
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        d = x[j] - xi
+        d = pair_d(x[j] - xi, proto)
         r = wp.length(d)
         w = pair_weight(r, proto.h, proto.dim)
         grad += (s[j] - si) * w / (r * r) * d
@@ -601,7 +709,7 @@ def apply_pressure(
     if solids.count > 0:  # the solid samples fill part of the neighbourhood: they tell where the air is not
         for k in range(solids.n[i]):
             j = solids.nbr[solids.start[i] + k]
-            d = x[j] - xi
+            d = pair_d(x[j] - xi, proto)
             r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
             S_b += solids.psi[j] * pair_weight(r, proto.h, proto.dim) / (r * r) * d
     vi = v_star[i]
@@ -685,7 +793,7 @@ def mix_diffuse(
             Dj = diffusivity[j]
             if Dj <= 0.0:
                 continue
-            r = wp.length(x[j] - xi)
+            r = wp.length(pair_d(x[j] - xi, proto))
             w = pair_weight(r, proto.h, proto.dim)
             acc += (2.0 * Di * Dj / (Di + Dj)) * (phi[j, k] - pik) * w / (r * r)
         phi_new[i, k] = pik + dt * c * acc
@@ -760,13 +868,13 @@ def redistribution_shift(
     S = wp.vec3(0.0)
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        d = x[j] - xi
+        d = pair_d(x[j] - xi, proto)
         r = wp.length(d)
         S += pair_weight(r, proto.h, proto.dim) / (r * r) * d
     if solids.count > 0:  # solid samples fill the neighbourhood like fluid
         for k in range(solids.n[i]):
             j = solids.nbr[solids.start[i] + k]
-            d = x[j] - xi
+            d = pair_d(x[j] - xi, proto)
             r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
             S += solids.psi[j] * pair_weight(r, proto.h, proto.dim) / (r * r) * d
     S += wall_gradient_sum(shapes, proto, xi, world[i])
@@ -839,7 +947,7 @@ def advect_and_collide(
     x1, vi = collide_path(shapes, proto, x0, x1, vi, wi, clearance)
     if not (wp.isfinite(x1[0]) and wp.isfinite(x1[1]) and wp.isfinite(x1[2])):
         wp.atomic_add(stats, 6, 1.0)
-    x[i] = x1
+    x[i] = periodic_wrap(x1, proto)
     v[i] = vi
 
 
@@ -877,7 +985,7 @@ def solid_sample_reaction(
     c = area_scale * timer[1]
     for k in range(solids.n[i]):
         j = solids.nbr[solids.start[i] + k]
-        d = x[j] - xi
+        d = pair_d(x[j] - xi, proto)
         r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
         pw = p + rho0 * wp.max(r - solids.radius[j], 0.0) * wp.dot(g, d) / r
         wp.atomic_add(reaction, j, (c * pw * solids.psi[j] * pair_weight(r, proto.h, proto.dim) / (r * r)) * d)
@@ -988,6 +1096,36 @@ def cavitate(active: wp.array[wp.int32], density: wp.array[float], material: wp.
         s[i] = floor
 
 
+@wp.kernel
+def gauge_sum(active: wp.array[wp.int32], group_of: wp.array[wp.int32], has_groups: int, v: wp.array[float],
+              sums: wp.array[wp.vec2]):
+    """Per world group: (sum of ``v``, count) over the active particles (``Config.free_surface = False``)."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    g = int(0)
+    if has_groups != 0:
+        g = group_of[i]
+    wp.atomic_add(sums, g, wp.vec2(v[i], 1.0))
+
+
+@wp.kernel
+def gauge_remove(active: wp.array[wp.int32], group_of: wp.array[wp.int32], has_groups: int,
+                 sums: wp.array[wp.vec2], v: wp.array[float]):
+    """``v -= `` its world group's mean (:func:`gauge_sum`). Without air the pressure operator annihilates a constant
+    per world: the right-hand side must have no such part (else CG drifts along it), and the pressure's level is
+    set to a zero mean."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    g = int(0)
+    if has_groups != 0:
+        g = group_of[i]
+    m = sums[g]
+    if m[1] > 0.0:
+        v[i] = v[i] - m[0] / m[1]
+
+
 # ----------------------------------------------------------------------------- two-way coupling with bodies
 @wp.func
 def _inv_inertia_world(body_q: wp.transform, inv_inertia: wp.mat33) -> wp.mat33:
@@ -1047,7 +1185,7 @@ def coupling_setup(
     A_b = float(0.0)
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        d = x[j] - xi
+        d = pair_d(x[j] - xi, proto)
         r = wp.length(d)
         w = pair_weight(r, proto.h, proto.dim)
         S_b += w / (r * r) * d
@@ -1271,7 +1409,7 @@ def surface_normals(
         j = nbr[nbr_start[i] + k]
         if active[j] == 0:
             continue
-        d = xi - x[j]
+        d = pair_d(xi - x[j], proto)
         r = wp.length(d)
         if r > 1.0e-9 * proto.h:
             g += cubic_kernel_derivative(r, proto.h, proto.dim) / r * d
@@ -1319,7 +1457,7 @@ def surface_curvature(
         wj = weight[j]
         if wj == 0.0:
             continue
-        d = x[j] - xi
+        d = pair_d(x[j] - xi, proto)
         w = wj * cubic_kernel(wp.length(d), proto.h, proto.dim)
         dn = wp.dot(d, ni)
         num += w * dn
@@ -1366,7 +1504,7 @@ def surface_pressure(
         j = nbr[nbr_start[i] + k]
         if active[j] == 0:
             continue
-        w = weight[j] * cubic_kernel(wp.length(xi - x[j]), proto.h, proto.dim)
+        w = weight[j] * cubic_kernel(wp.length(pair_d(xi - x[j], proto)), proto.h, proto.dim)
         num += w * curvature[j]
         den += w
     # normalised by at least one full surface particle's weight: a particle whose only surface neighbour is one
@@ -1421,7 +1559,7 @@ def surface_viscosity(
             mat_viscosity[mi] + mat_viscosity[mj])
         if extra <= 0.0:
             continue
-        acc += pair_viscous_force(xi - x[j], vi - v[j], w * extra, V, proto)
+        acc += pair_viscous_force(pair_d(xi - x[j], proto), vi - v[j], w * extra, V, proto)
     v_star[i] = v_star[i] + timer[1] * acc / mass[i]
 
 
@@ -1429,7 +1567,7 @@ def surface_viscosity(
 @wp.func
 def wave_pair(xi: wp.vec3, xj: wp.vec3, bi: float, bj: float, proto: Prototype) -> float:
     """Symmetric pair weight of the surface Laplacian, ``K_ij = b_i b_j W_ij`` [1/m^dim] (``b``: surface weights)."""
-    return bi * bj * cubic_kernel(wp.length(xj - xi), proto.h, proto.dim)
+    return bi * bj * cubic_kernel(wp.length(pair_d(xj - xi, proto)), proto.h, proto.dim)
 
 
 @wp.kernel
@@ -1473,7 +1611,7 @@ def wave_prepare(
         j = nbr[nbr_start[i] + k]
         if active[j] == 0:
             continue
-        d = x[j] - xi
+        d = pair_d(x[j] - xi, proto)
         dt = d - wp.dot(d, n) * n
         m += wave_pair(xi, x[j], 1.0, weight[j], proto) * wp.dot(dt, dt)
     floor = 1.0e-3 * cubic_kernel(0.0, proto.h, proto.dim) * proto.dx * proto.dx

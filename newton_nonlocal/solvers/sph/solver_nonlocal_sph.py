@@ -12,11 +12,11 @@ import warp as wp
 from newton import Model, ModelBuilder
 from newton.solvers import SolverBase
 
-from ...core.boundary import build_shape_set, prototype_tables, touches_dynamic_body
+from ...core.boundary import build_shape_set, prototype_tables, touches_dynamic_body, viscosity_scale, wall_viscosity_table
 from ...core.kernels import pair_weight_np
 from ...core.coupler import CouplerHooks, entry_hint
 from ...core.effects import Effect, Pipeline, solver_memory
-from ...core.neighbors import NeighborList
+from ...core.neighbors import NeighborList, periodic_cells
 from ...core.pcg import PCG, world_groups
 from . import kernels
 
@@ -99,7 +99,9 @@ class _Forces(Effect):
 
 
 class _Viscosity(Effect):
-    """Explicit pair viscosity; enabled only if some fluid material has ``viscosity > 0``."""
+    """Explicit pair viscosity (Morris form, calibrated on the prototype lattice) and, with ``Config.no_slip`` and
+    solids present, the no-slip wall term (kernels.wall_viscosity); enabled only if some fluid material has
+    ``viscosity > 0``."""
 
     name = "viscosity"
 
@@ -116,6 +118,13 @@ class _Viscosity(Effect):
             outputs=[s._v_star],
             device=s.device,
         )
+        if s.config.no_slip and s._shapes.count > 0:
+            br = s.pipeline.get("body_reaction")
+            imp = (br.impulse, br.sub_impulse) if br is not None else (s._no_impulse, s._no_impulse)
+            self.launch(kernels.wall_viscosity, dim=s._n,
+                        inputs=[ctx.x, s._active, s._world, s._material, s._mat_viscosity, s._mass, s._shapes,
+                                s._proto, s.pipeline.get("pressure").a_air, s._timer, int(br is not None), *imp],
+                        outputs=[s._v_star], device=s.device)
 
 
 class _SurfaceTension(Effect):
@@ -282,6 +291,12 @@ class _Pressure(Effect):
         self.has_air_pressure = 0
         self._weights_done = False
         groups, ngroups = world_groups(solver.model)  # one CG per world: worlds never see each other
+        # without air (Config.free_surface = False) a constant pressure per world is in the operator's null space
+        self.gauge = None
+        if not cfg.free_surface:
+            self.gauge = wp.zeros(ngroups, dtype=wp.vec2, device=dev)
+            self._groups = groups if groups is not None else wp.zeros(1, dtype=wp.int32, device=dev)
+            self._has_groups = 0 if groups is None else 1
         self.cg = PCG(n, dev, self._matvec, self.diag_inv, self.atol, cfg.max_pressure_iterations,
                       launch=solver.pipeline.launcher(self.name), rtol=cfg.relative_tolerance,
                       floor=1.0e-3 * self.atol, groups=groups, ngroups=ngroups)
@@ -298,6 +313,14 @@ class _Pressure(Effect):
         )
         if self.coupling is not None:
             self.coupling.matvec_add(x, z, alpha)
+
+    def _remove_mean(self, v):
+        s = self.solver
+        self.gauge.zero_()
+        self.launch(kernels.gauge_sum, dim=s._n, inputs=[s._active, self._groups, self._has_groups, v],
+                    outputs=[self.gauge], device=s.device)
+        self.launch(kernels.gauge_remove, dim=s._n, inputs=[s._active, self._groups, self._has_groups, self.gauge],
+                    outputs=[v], device=s.device)
 
     def weights(self, ctx):
         """alpha_hat, the air coefficients and the density of this substep (once; the surface_tension effect,
@@ -338,10 +361,14 @@ class _Pressure(Effect):
         s._x_ref = ctx.x
         if self.coupling is not None:
             self.coupling.pre_solve(self)
+        if self.gauge is not None:
+            self._remove_mean(self.rhs)
         self.cg.solve(self.rhs, self.s)
+        if self.gauge is not None:
+            self._remove_mean(self.s)
         self.launch(kernels.accumulate_iterations, dim=1, inputs=[self.cg.scalars, self.cg.iteration_slot, s._stats],
                     device=dev)
-        if s.config.cavitation_threshold is not None:
+        if s.config.cavitation_threshold is not None and s.config.free_surface:
             self.launch(kernels.cavitate, dim=s._n,
                         inputs=[s._active, s._density, s._material, s._mat_density, float(s.config.cavitation_threshold),
                                 self.air_pressure, self.has_air_pressure, s._timer],
@@ -614,6 +641,28 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
         """3, or 2 for a planar simulation in the plane normal to ``plane_axis`` (2D kernel normalisation)."""
         plane_axis: int = 1
         """2D only: the axis (0, 1, 2 = x, y, z) normal to the simulation plane; that velocity stays zero."""
+        periodic: tuple | None = None
+        """Periodic domain: per axis (x, y, z) either ``(lower, upper)`` [m], along which the fluid wraps around
+        (pairs across the seam interact at their nearest image; positions are kept in ``[lower, upper)``), or None
+        (open). E.g. ``((0.0, 1.0), None, None)``: a channel periodic in x. A period must hold at least 3 kernel
+        supports, and a lattice fills it without a seam when the period is a whole number of spacings. Solids are
+        not wrapped (author them over the whole period), and particle coupling (effect ``particle_solids``)
+        does not support it. None: open along every axis (default)."""
+        no_slip: bool = True
+        """Viscous fluids stick to solids: each solid within the support adds the viscous pull of ghosts behind it
+        that carry the velocity extrapolated through the wall (Morris, Fox & Zhu 1997; kernels.wall_viscosity),
+        so the fluid's velocity meets the solid's at its surface (validated by Poiseuille and Couette flow, card 5).
+        The push on dynamic bodies is part of their reaction. False: free slip (only the pressure acts at walls).
+        Nothing runs without a material with ``viscosity > 0``."""
+        free_surface: bool = True
+        """Whether the fluid may meet air: a particle whose neighbourhood is not filled by fluid and solids misses
+        that part to air (the p = 0 Dirichlet condition of eq. 84). False: the fluid fills its domain (a periodic box,
+        a channel full between walls, a closed full container), so no particle sees air; a sparse neighbourhood is
+        then only a sparse neighbourhood. Measured on the Taylor-Green vortex (card 4, docs/sph.md): with air, the
+        1 % neighbourhood deficits of a stretched interior lattice acted as air, and the vortex blew up within 0.2 s;
+        without (and with ``redistribution=0.3``) its amplitude decays within 2.5 % of the closed-form rate. Without
+        air a constant pressure per world solves the homogeneous problem: the solver removes the right-hand side's
+        mean per world before each solve and the pressure's after it, and cavitation is off."""
         support_ratio: float = 2.2
         """Accuracy knob: kernel support radius h divided by the particle spacing."""
         density_tolerance: float = 1.0e-3
@@ -767,6 +816,18 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
                 bad("max_solid_neighbors", "must be >= 1")
             if self.max_neighbors is not None and self.max_neighbors < 4:
                 bad("max_neighbors", "must be >= 4")
+            if self.periodic is not None:
+                spans = tuple(self.periodic)
+                if len(spans) != 3:
+                    bad("periodic", "must give three axes (x, y, z), each (lower, upper) [m] or None")
+                for a, span in enumerate(spans):
+                    if span is None:
+                        continue
+                    if (len(span) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in span)
+                            or not span[1] > span[0]):
+                        bad("periodic", f"axis {a}: must be (lower, upper) with finite lower < upper [m], or None")
+                    if self.dimension == 2 and a == self.plane_axis:
+                        bad("periodic", f"axis {a} is the 2D plane's normal (plane_axis); it cannot be periodic")
 
     # ------------------------------------------------------------------ attributes
     @classmethod
@@ -871,6 +932,28 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
         proto.table = wp.array(table.astype(np.float32), dtype=wp.vec4, device=dev)
         self._proto_table_np = table
         proto.eps = 0.01 * dx
+        proto.free_surface = 1 if cfg.free_surface else 0
+        proto.visc_scale = viscosity_scale(dx, h, cfg.dimension)
+        has_visc = bool(np.any(mat_visc[used] > 0.0))
+        proto.visc_table = wp.array((wall_viscosity_table(dx, h, cfg.dimension) if has_visc and cfg.no_slip
+                                     else np.zeros(2)).astype(np.float32), dtype=float, device=dev)
+        self._cells = None  # open domain
+        proto.period, proto.lo = wp.vec3(0.0), wp.vec3(0.0)
+        if cfg.periodic is not None and any(span is not None for span in cfg.periodic):
+            try:
+                self._cells = periodic_cells(h, cfg.periodic)
+            except ValueError as e:
+                raise ValueError(f"SolverNonlocalSPH.Config.periodic = {cfg.periodic!r}: {e} (h = support_ratio x "
+                                 "spacing)") from None
+            proto.period, proto.lo = self._cells.period, self._cells.lo
+            for a, span in enumerate(cfg.periodic):
+                if span is None:
+                    continue
+                out = np.where(fluid & ((q[:, a] < span[0]) | (q[:, a] >= span[1])))[0]
+                if len(out):
+                    raise ValueError(
+                        f"SolverNonlocalSPH: fluid particle {int(out[0])} at {q[out[0]]} lies outside the periodic "
+                        f"span {tuple(span)} of axis {a} (Config.periodic); author the fluid inside [lower, upper)")
         self._proto = proto
         self._shapes, self._shape_ids = build_shape_set(model, solver_name="SolverNonlocalSPH")
         g = model.gravity.numpy()
@@ -894,6 +977,7 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
         self._mass = model.particle_mass
         self._inv_mass = model.particle_inv_mass
         self._v_star = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._no_impulse = wp.zeros(1, dtype=wp.spatial_vector, device=dev)
         self._density = wp.zeros(n, dtype=float, device=dev)
         self._pressure = wp.zeros(n, dtype=float, device=dev)
         self._timer = wp.zeros(3, dtype=float, device=dev)
@@ -931,6 +1015,11 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
         if pd_ns is not None and hasattr(pd_ns, "collide") and n:
             others &= pd_ns.collide.numpy() != 0
         if cfg.particle_coupling and np.any(others):
+            if self._cells is not None:
+                raise ValueError(
+                    f"SolverNonlocalSPH: the model has {int(np.count_nonzero(others))} non-fluid particles and "
+                    "Config.periodic is set: particle coupling does not wrap around periodic axes; set "
+                    "Config.particle_coupling = False or remove the periodic axes")
             if cfg.dimension != 3:
                 raise ValueError(
                     f"SolverNonlocalSPH: the model has {int(np.count_nonzero(others))} non-fluid particles (e.g. "
@@ -1190,7 +1279,7 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
             pl.launch("body_reaction", kernels.bodies_at_substep_end, dim=m.body_count,
                       inputs=[s._body_q0, br.proxy_qd, m.body_mass, m.body_com, s._timer], outputs=[br.pose],
                       device=dev)
-        s.neighbors.build(ctx.x, s._active, s._world, s.h, launch=pl.launcher("neighbors"))
+        s.neighbors.build(ctx.x, s._active, s._world, s.h, launch=pl.launcher("neighbors"), cells=s._cells)
         pl.run(ctx)
         pl.launch("step", kernels.finish_substep, dim=1,
                   inputs=[cfg.max_substeps, s._timer, s._counters, s._stats], device=dev)
