@@ -316,11 +316,11 @@ def compose(log: list[str]) -> Path:
             if case == "taylor_green":
                 text = ("Error: |fitted decay rate of the vortex's amplitude (the velocities projected on the closed-form "
                         "mode) / 8 pi^2 nu - 1| over 0.2-1 s, 2D periodic unit square, Re = 100 "
-                        "(`benchmarks/viscous_cost.py`, `scenes.run_taylor_green`, `free_surface=False`); the L1 column "
+                        "(`benchmarks/viscous_cost.py`, `scenes.run_taylor_green`, `free_surface=False`); the L1 in each row "
                         "is card 4's |u| error at 1 s. Knobs: the spacing and the particle-order settings (without "
-                        "redistribution the spurious motion grows: rows marked as such). ")
-                pts = [(f"{r['setting']}, {r['resolution']} across", float(r["error"]), float(r["wall_s_per_sim_s"]))
-                       for r in sel]
+                        "redistribution the spurious motion grows). ")
+                pts = [(f"{r['setting']}, {r['resolution']} across (L1 {100 * float(r['l1']):.1f} %)",
+                        float(r["error"]), float(r["wall_s_per_sim_s"])) for r in sel]
                 head = ["| setting | rate error | wall / sim s | Pareto |", "|---|---|---|---|"]
             else:
                 text = ("Error: the largest relative error of the centreline speed at the card's four times "
@@ -331,9 +331,10 @@ def compose(log: list[str]) -> Path:
                 pts = [(f"{r['resolution']} across ({r['particles']} particles)", float(r["error"]),
                         float(r["wall_s_per_sim_s"])) for r in sel]
                 head = ["| setting | centreline error | wall / sim s | Pareto |", "|---|---|---|---|"]
+            img = ["![viscosity accuracy vs cost](img/viscous_cost.png)", ""] if case == "taylor_green" else []
             lines += ["", f"## SolverNonlocalSPH: {title}", "",
-                      text + "Cost: wall time per simulated second on the 2-core CPU. **P** marks the Pareto front.",
-                      "", "![viscosity accuracy vs cost](img/viscous_cost.png)", ""] + head
+                      text + "Cost: wall time per simulated second on the 2-core CPU. **P** marks the Pareto front. "
+                      "GPU rows (H200): `docs/data/viscous_cost_h200_20261225.log`.", ""] + img + head
             lines += _pareto_lines(pts, lambda e, c: f"{e:.4f} | {c:.1f} s", sort=False)
     if (DATA / "capillary_waves.csv").exists():
         rows = _rows(DATA / "capillary_waves.csv")

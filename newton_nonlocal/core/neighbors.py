@@ -39,6 +39,7 @@ class Periodic:
     inv: wp.vec3
     nc: wp.vec3i
     period: wp.vec3
+    on: int  # 1: some axis is periodic (0: the open lattice, no wrapping work at all)
 
 
 @wp.func
@@ -54,6 +55,8 @@ def min_image(d: wp.vec3, period: wp.vec3) -> wp.vec3:
 
 @wp.func
 def _cell(x: wp.vec3, pc: Periodic) -> wp.vec3i:
+    if pc.on == 0:
+        return cell_of(x, pc.inv[0])
     c = wp.vec3i(int(wp.floor((x[0] - pc.lo[0]) * pc.inv[0])), int(wp.floor((x[1] - pc.lo[1]) * pc.inv[1])),
                  int(wp.floor((x[2] - pc.lo[2]) * pc.inv[2])))
     return _wrap(c, pc)
@@ -61,6 +64,8 @@ def _cell(x: wp.vec3, pc: Periodic) -> wp.vec3i:
 
 @wp.func
 def _wrap(c: wp.vec3i, pc: Periodic) -> wp.vec3i:
+    if pc.on == 0:
+        return c
     r = c
     for a in range(3):
         n = pc.nc[a]
@@ -78,6 +83,7 @@ def open_cells(inv_cell: float) -> Periodic:
     if pc is None:
         pc = Periodic()
         pc.lo, pc.inv, pc.nc, pc.period = wp.vec3(0.0), wp.vec3(float(inv_cell)), wp.vec3i(0), wp.vec3(0.0)
+        pc.on = 0
         _OPEN[float(inv_cell)] = pc
     return pc
 
@@ -98,6 +104,7 @@ def periodic_cells(radius: float, periodic=None) -> Periodic:
             raise ValueError(f"periodic axis {a}: the period {L} m must hold at least 3 search radii ({radius} m)")
         lo[a], inv[a], nc[a], period[a] = float(span[0]), n / L, n, L
     pc.lo, pc.inv, pc.nc, pc.period = wp.vec3(*lo), wp.vec3(*inv), wp.vec3i(*nc), wp.vec3(*period)
+    pc.on = 1
     return pc
 
 
@@ -140,7 +147,10 @@ def _walk(head: wp.array[wp.int32], nxt: wp.array[wp.int32], mask: int, pc: Peri
                 j = head[cell_bucket(c, wi, mask)]
                 while j >= 0:
                     xj = x[j]
-                    if j != i and world[j] == wi and wp.length_sq(min_image(xj - xi, pc.period)) < r2:
+                    d = xj - xi
+                    if pc.on != 0:
+                        d = min_image(d, pc.period)
+                    if j != i and world[j] == wi and wp.length_sq(d) < r2:
                         cj = _cell(xj, pc)
                         if cj[0] == c[0] and cj[1] == c[1] and cj[2] == c[2]:
                             if n < cap:

@@ -52,20 +52,27 @@ class Prototype:
     eps: float  # finite-difference step for shape normals [m]
     period: wp.vec3  # periodic lengths per axis [m] (0: open; Config.periodic)
     lo: wp.vec3  # lower corner of the periodic axes [m]
+    periodic: int  # 1: some axis is periodic
     free_surface: int  # 0: no air anywhere (Config.free_surface = False)
     visc_scale: float  # lattice calibration of the viscous pair force (core.boundary.viscosity_scale)
     visc_table: wp.array[float]  # no-slip wall table of the viscosity over d in [0, h] (core.boundary.wall_viscosity_table)
 
 
 @wp.func
-def pair_d(d: wp.vec3, proto: Prototype) -> wp.vec3:
-    """The pair separation ``d`` [m] at its nearest periodic image (unchanged in an open domain)."""
-    return min_image(d, proto.period)
+def pair_d(d: wp.vec3, periodic: int, period: wp.vec3) -> wp.vec3:
+    """The pair separation ``d`` [m] at its nearest periodic image (unchanged in an open domain); called as
+    ``pair_d(d, proto.periodic, proto.period)`` (scalars, not the struct: passing the struct to every pair cost 6 %
+    of a CPU substep, measured)."""
+    if periodic == 0:
+        return d
+    return min_image(d, period)
 
 
 @wp.func
 def periodic_wrap(x: wp.vec3, proto: Prototype) -> wp.vec3:
     """The position ``x`` [m] moved by whole periods into ``[lo, lo + period)`` along the periodic axes."""
+    if proto.periodic == 0:
+        return x
     r = x
     for a in range(3):
         L = proto.period[a]
@@ -213,7 +220,7 @@ def viscosity_forces(
         mu = 0.5 * (mu_i + mat_viscosity[material[j]])
         if mu <= 0.0:
             continue
-        acc += pair_morris_force(pair_d(xi - x[j], proto), vi - v[j], mu, V, proto)
+        acc += pair_morris_force(pair_d(xi - x[j], proto.periodic, proto.period), vi - v[j], mu, V, proto)
     v_star[i] = v_star[i] + timer[1] * acc / mass[i]
 
 
@@ -385,14 +392,14 @@ def compute_weights(
     A_b = float(0.0)
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        r = wp.length(pair_d(x[j] - xi, proto))
+        r = wp.length(pair_d(x[j] - xi, proto.periodic, proto.period))
         w = pair_weight(r, proto.h, proto.dim)
         alpha_b += w
         A_b += w / (r * r)
     if solids.count > 0:
         for k in range(solids.n[i]):
             j = solids.nbr[solids.start[i] + k]
-            r = wp.max(wp.length(pair_d(x[j] - xi, proto)), 1.0e-3 * proto.dx)
+            r = wp.max(wp.length(pair_d(x[j] - xi, proto.periodic, proto.period)), 1.0e-3 * proto.dx)
             w = solids.psi[j] * pair_weight(r, proto.h, proto.dim)
             alpha_b += w
             A_b += w / (r * r)
@@ -493,7 +500,7 @@ def compute_rhs(
     A_b = float(0.0)
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        d = pair_d(x[j] - xi, proto)
+        d = pair_d(x[j] - xi, proto.periodic, proto.period)
         r = wp.length(d)
         w = pair_weight(r, proto.h, proto.dim)
         div += wp.dot(v_star[j] - vi, d) * w / (alpha_hat[j] * r * r)
@@ -505,7 +512,7 @@ def compute_rhs(
         # solid samples are ghosts like the walls' (flux 2 (v_s - v_i) . d w / r^2, no pressure unknown)
         for k in range(solids.n[i]):
             j = solids.nbr[solids.start[i] + k]
-            d = pair_d(x[j] - xi, proto)
+            d = pair_d(x[j] - xi, proto.periodic, proto.period)
             r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
             w = solids.psi[j] * pair_weight(r, proto.h, proto.dim)
             div += 2.0 * wp.dot(v_star[j] - vi, d) * w / (ah * r * r)
@@ -557,7 +564,7 @@ def pressure_matvec(
     acc = (AIR_DIRICHLET * a_air[i] + 1.0e-6 * proto.A0) * bi * si
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        r = wp.length(pair_d(x[j] - xi, proto))
+        r = wp.length(pair_d(x[j] - xi, proto.periodic, proto.period))
         w = pair_weight(r, proto.h, proto.dim)
         acc += (bi + b_inv[j]) * w / (r * r) * (si - s[j])
     z[i] = alpha * acc + beta * y[i]
@@ -700,7 +707,7 @@ def apply_pressure(
     M_b = wp.mat33(0.0)
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        d = pair_d(x[j] - xi, proto)
+        d = pair_d(x[j] - xi, proto.periodic, proto.period)
         r = wp.length(d)
         w = pair_weight(r, proto.h, proto.dim)
         grad += (s[j] - si) * w / (r * r) * d
@@ -709,7 +716,7 @@ def apply_pressure(
     if solids.count > 0:  # the solid samples fill part of the neighbourhood: they tell where the air is not
         for k in range(solids.n[i]):
             j = solids.nbr[solids.start[i] + k]
-            d = pair_d(x[j] - xi, proto)
+            d = pair_d(x[j] - xi, proto.periodic, proto.period)
             r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
             S_b += solids.psi[j] * pair_weight(r, proto.h, proto.dim) / (r * r) * d
     vi = v_star[i]
@@ -793,7 +800,7 @@ def mix_diffuse(
             Dj = diffusivity[j]
             if Dj <= 0.0:
                 continue
-            r = wp.length(pair_d(x[j] - xi, proto))
+            r = wp.length(pair_d(x[j] - xi, proto.periodic, proto.period))
             w = pair_weight(r, proto.h, proto.dim)
             acc += (2.0 * Di * Dj / (Di + Dj)) * (phi[j, k] - pik) * w / (r * r)
         phi_new[i, k] = pik + dt * c * acc
@@ -868,13 +875,13 @@ def redistribution_shift(
     S = wp.vec3(0.0)
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        d = pair_d(x[j] - xi, proto)
+        d = pair_d(x[j] - xi, proto.periodic, proto.period)
         r = wp.length(d)
         S += pair_weight(r, proto.h, proto.dim) / (r * r) * d
     if solids.count > 0:  # solid samples fill the neighbourhood like fluid
         for k in range(solids.n[i]):
             j = solids.nbr[solids.start[i] + k]
-            d = pair_d(x[j] - xi, proto)
+            d = pair_d(x[j] - xi, proto.periodic, proto.period)
             r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
             S += solids.psi[j] * pair_weight(r, proto.h, proto.dim) / (r * r) * d
     S += wall_gradient_sum(shapes, proto, xi, world[i])
@@ -985,7 +992,7 @@ def solid_sample_reaction(
     c = area_scale * timer[1]
     for k in range(solids.n[i]):
         j = solids.nbr[solids.start[i] + k]
-        d = pair_d(x[j] - xi, proto)
+        d = pair_d(x[j] - xi, proto.periodic, proto.period)
         r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
         pw = p + rho0 * wp.max(r - solids.radius[j], 0.0) * wp.dot(g, d) / r
         wp.atomic_add(reaction, j, (c * pw * solids.psi[j] * pair_weight(r, proto.h, proto.dim) / (r * r)) * d)
@@ -1185,7 +1192,7 @@ def coupling_setup(
     A_b = float(0.0)
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        d = pair_d(x[j] - xi, proto)
+        d = pair_d(x[j] - xi, proto.periodic, proto.period)
         r = wp.length(d)
         w = pair_weight(r, proto.h, proto.dim)
         S_b += w / (r * r) * d
@@ -1409,7 +1416,7 @@ def surface_normals(
         j = nbr[nbr_start[i] + k]
         if active[j] == 0:
             continue
-        d = pair_d(xi - x[j], proto)
+        d = pair_d(xi - x[j], proto.periodic, proto.period)
         r = wp.length(d)
         if r > 1.0e-9 * proto.h:
             g += cubic_kernel_derivative(r, proto.h, proto.dim) / r * d
@@ -1457,7 +1464,7 @@ def surface_curvature(
         wj = weight[j]
         if wj == 0.0:
             continue
-        d = pair_d(x[j] - xi, proto)
+        d = pair_d(x[j] - xi, proto.periodic, proto.period)
         w = wj * cubic_kernel(wp.length(d), proto.h, proto.dim)
         dn = wp.dot(d, ni)
         num += w * dn
@@ -1504,7 +1511,7 @@ def surface_pressure(
         j = nbr[nbr_start[i] + k]
         if active[j] == 0:
             continue
-        w = weight[j] * cubic_kernel(wp.length(pair_d(xi - x[j], proto)), proto.h, proto.dim)
+        w = weight[j] * cubic_kernel(wp.length(pair_d(xi - x[j], proto.periodic, proto.period)), proto.h, proto.dim)
         num += w * curvature[j]
         den += w
     # normalised by at least one full surface particle's weight: a particle whose only surface neighbour is one
@@ -1559,7 +1566,7 @@ def surface_viscosity(
             mat_viscosity[mi] + mat_viscosity[mj])
         if extra <= 0.0:
             continue
-        acc += pair_viscous_force(pair_d(xi - x[j], proto), vi - v[j], w * extra, V, proto)
+        acc += pair_viscous_force(pair_d(xi - x[j], proto.periodic, proto.period), vi - v[j], w * extra, V, proto)
     v_star[i] = v_star[i] + timer[1] * acc / mass[i]
 
 
@@ -1567,7 +1574,7 @@ def surface_viscosity(
 @wp.func
 def wave_pair(xi: wp.vec3, xj: wp.vec3, bi: float, bj: float, proto: Prototype) -> float:
     """Symmetric pair weight of the surface Laplacian, ``K_ij = b_i b_j W_ij`` [1/m^dim] (``b``: surface weights)."""
-    return bi * bj * cubic_kernel(wp.length(pair_d(xj - xi, proto)), proto.h, proto.dim)
+    return bi * bj * cubic_kernel(wp.length(pair_d(xj - xi, proto.periodic, proto.period)), proto.h, proto.dim)
 
 
 @wp.kernel
@@ -1611,7 +1618,7 @@ def wave_prepare(
         j = nbr[nbr_start[i] + k]
         if active[j] == 0:
             continue
-        d = pair_d(x[j] - xi, proto)
+        d = pair_d(x[j] - xi, proto.periodic, proto.period)
         dt = d - wp.dot(d, n) * n
         m += wave_pair(xi, x[j], 1.0, weight[j], proto) * wp.dot(dt, dt)
     floor = 1.0e-3 * cubic_kernel(0.0, proto.h, proto.dim) * proto.dx * proto.dx

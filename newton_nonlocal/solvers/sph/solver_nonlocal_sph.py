@@ -938,14 +938,14 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
         proto.visc_table = wp.array((wall_viscosity_table(dx, h, cfg.dimension) if has_visc and cfg.no_slip
                                      else np.zeros(2)).astype(np.float32), dtype=float, device=dev)
         self._cells = None  # open domain
-        proto.period, proto.lo = wp.vec3(0.0), wp.vec3(0.0)
+        proto.period, proto.lo, proto.periodic = wp.vec3(0.0), wp.vec3(0.0), 0
         if cfg.periodic is not None and any(span is not None for span in cfg.periodic):
             try:
                 self._cells = periodic_cells(h, cfg.periodic)
             except ValueError as e:
                 raise ValueError(f"SolverNonlocalSPH.Config.periodic = {cfg.periodic!r}: {e} (h = support_ratio x "
                                  "spacing)") from None
-            proto.period, proto.lo = self._cells.period, self._cells.lo
+            proto.period, proto.lo, proto.periodic = self._cells.period, self._cells.lo, 1
             for a, span in enumerate(cfg.periodic):
                 if span is None:
                     continue
