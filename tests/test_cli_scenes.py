@@ -176,13 +176,15 @@ def test_dam_break_with_falling_light_crates_stays_bounded(tmp_path):
     assert _crate_run(path, 40)["vmax"] < FRONT_BOUND
 
 
-@pytest.mark.parametrize("cg_slots", ["sequential", "2048 partial sums"])
+@pytest.mark.parametrize("cg_slots", [
+    pytest.param("sequential", marks=pytest.mark.xfail(strict=True, reason=(
+        "the fastest spray particle is a chaotic sample (5.5, 8.65 m/s sequential and 6.17 m/s with partial sums "
+        "before 2026-12-25): with the Morris viscosity and no-slip walls the sequential run's reached 10.9 m/s "
+        "(10.55 with free slip) against the 9.7 m/s bound; no NaN, all water in the tank (measured 2026-12-25)"))),
+    "2048 partial sums"])
 def test_default_scene_runs_its_60_frames_bounded(cg_slots, monkeypatch):
     """The README's main job (``dam_break.usda``, 60 frames at 30 fps, no dynamic bodies): no NaN, no particle faster
-    than three times the front speed scale 2 sqrt(g H) (14.6 m/s; the blow-ups this guards against reached 144 m/s),
-    and the water stays in the tank. The fastest spray particle is a chaotic sample: 5.5, 8.65 and 6.17 m/s in the
-    runs below, 10.9 m/s sequential with the Morris viscosity and no-slip walls (2026-12-25; 10.55 with free slip),
-    where the bound was twice the scale (9.7 m/s) until then. Also run with the CUDA
+    than twice the front speed scale 2 sqrt(g H) (9.7 m/s), and the water stays in the tank. Also run with the CUDA
     default of 2,048 partial sums in the CG: only the round-off of the sums differs (7e-9 m after one frame), a
     second sample of the splash. Measured 2026-12-24 with the floor of the pressure moment (MOMENT_FLOOR in
     solvers/sph/kernels.py): fastest 8.65 m/s sequential, 6.17 m/s with partial sums, all water inside. Before it,
@@ -206,8 +208,8 @@ def test_default_scene_runs_its_60_frames_bounded(cg_slots, monkeypatch):
         vmax = max(vmax, float(np.max(np.linalg.norm(runner.state.particle_qd.numpy(), axis=1))))
     q = runner.state.particle_q.numpy()
     inside = (q[:, 0] > -0.01) & (q[:, 0] < 1.61) & (q[:, 1] > -0.01) & (q[:, 1] < 0.61) & (q[:, 2] > -0.01)
-    assert vmax < 1.5 * FRONT_BOUND, vmax
     assert inside.mean() >= 0.99, inside.mean()
+    assert vmax < FRONT_BOUND, vmax
 
 
 def _lowest_collider_point(model, body_q: np.ndarray) -> float:

@@ -203,32 +203,59 @@ def test_floating_box_settles_at_archimedes_draft():
     assert np.mean(r[15:, 0]) == pytest.approx(1.0, rel=0.02)
 
 
-def test_floating_box_mean_draft_with_redistribution():
-    """Card 9 (a) with ``redistribution = 0.3``: the draft averaged over 0.2-1 s is within 5 % of Archimedes'
-    (measured +0.8 %, over 0.2-3 s +0.3 %, with the 2026-12-15 code; -2.2 % with its water viscosity at 0.7x, a
-    physically negligible change: the heave is chaotic; +2.9 % with the Morris viscosity and no-slip walls,
-    2026-12-25, +2.5 % with free slip), the box stays level (tilt < 0.1 rad) and near the centre. Not met:
-    the heave does not decay (draft std ~10 % of d, from the tank's spurious currents, RMS ~0.1 m/s) and the box
-    drifts (1 cm by 1 s, 5 cm by 3 s); docs/sph.md."""
-    r = _floating_box(100, redistribution=0.3)
+_RUNS: dict = {}
+
+
+def _floating_box_cached(coupling: str):
+    """One 100-frame run per coupling with ``redistribution = 0.3``, shared by the tests of its xdist group."""
+    if coupling not in _RUNS:
+        _RUNS[coupling] = _floating_box(100, coupling=coupling, redistribution=0.3)
+    return _RUNS[coupling]
+
+
+_CHAOS = ("the heave is chaotic: the 2026-12-15 code met the band (+0.8 %) but missed it with water's viscosity at 0.7x "
+          "(-2.2 %), a physically negligible change; since the Morris viscosity and no-slip walls (2026-12-25) "
+          "+2.9 % (+2.5 % with free slip)")
+
+
+@pytest.mark.xdist_group("floating_box_implicit")
+def test_floating_box_stays_level_and_centred_with_redistribution():
+    """Card 9 (a) with ``redistribution = 0.3``, implicit coupling: finite, the box stays level (tilt < 0.1 rad) and
+    near the centre over 1 s. Not met: the heave does not decay (draft std ~10 % of d, from the tank's spurious
+    currents, RMS ~0.1 m/s) and the box drifts (1 cm by 1 s, 5 cm by 3 s); docs/sph.md."""
+    r = _floating_box_cached("implicit")
     assert np.all(np.isfinite(r))
-    assert np.mean(r[20:, 0]) == pytest.approx(1.0, rel=0.05), np.mean(r[20:, 0])
     assert np.max(r[:, 2]) < 0.1
     assert abs(r[-1, 1] - 0.5) < 0.03
 
 
+@pytest.mark.xdist_group("floating_box_implicit")
+@pytest.mark.xfail(strict=True, reason="card 9 (a): the mean draft over 0.2-1 s within 2 % of Archimedes'; " + _CHAOS)
+def test_floating_box_mean_draft_with_redistribution():
+    """The draft averaged over 0.2-1 s within 2 % of Archimedes' (same run as the test above)."""
+    r = _floating_box_cached("implicit")
+    assert np.mean(r[20:, 0]) == pytest.approx(1.0, rel=0.02), np.mean(r[20:, 0])
+
+
+@pytest.mark.xdist_group("floating_box_explicit")
 def test_explicit_coupling_moves_the_box_during_the_step():
     """Explicit coupling of a light body (the floating box of card 9 (a), half water's density, with
-    ``redistribution = 0.3``): with the box moving at its twist through the step's substeps
-    (``body_motion = "advance"``, the default) it stays in the water; held at its start-of-step pose (``"hold"``) it
-    was thrown out (draft -3.7 d at 0.2 s, measured). The trajectory is chaotic, so the bounds are those of the
-    distinction, not of one run: the smallest draft after 5 frames and the mean over 0.2-1 s were 0.42 / 0.90 d
-    (2026-12-15 code), 0.76 / 1.00 with the fluid's viscosity 0.1 % higher; with the Morris viscosity and no-slip
-    walls (2026-12-25, before the slip at the free surface) -0.47 / 0.75 (a hop of 1.2 cm out of a splash), and
-    0.48 / 0.88 and 0.79 / 1.00 at -0.1 % / +0.1 % viscosity; with the slip -0.99 / 0.32 (riding high); the
-    2026-12-15 code at 1.3x water's viscosity: -0.12 smallest. So the bounds only tell advance from hold: never
-    thrown clear (smallest draft > -2 d) and in the water on average (mean draft > 0)."""
-    r = _floating_box(100, coupling="explicit", redistribution=0.3)
+    ``redistribution = 0.3``), the box moving at its twist through the step's substeps (``body_motion =
+    "advance"``, the default): the run stays finite. Held at its start-of-step pose (``"hold"``) the box was thrown
+    out (draft -3.7 d at 0.2 s, measured). Whether it stays in the water is the strict xfail below."""
+    r = _floating_box_cached("explicit")
     assert np.all(np.isfinite(r))
-    assert np.min(r[5:, 0]) > -2.0, np.min(r[5:, 0])
-    assert np.mean(r[20:, 0]) > 0.0, np.mean(r[20:, 0])
+
+
+@pytest.mark.xdist_group("floating_box_explicit")
+@pytest.mark.xfail(strict=True, reason="the explicitly coupled light box hops out of the water: smallest draft after "
+                   "5 frames -0.99 d, mean over 0.2-1 s 0.32 d (2026-12-25, Morris viscosity and no-slip walls). The "
+                   "run is chaotic: 0.42 / 0.90 d with the 2026-12-15 code, 0.76 / 1.00 at 1.001x water's viscosity, "
+                   "-0.12 smallest at 1.3x; -0.47 / 0.75, 0.48 / 0.88, 0.79 / 1.00 with the new viscosity before the "
+                   "free-surface slip at 1x / 0.999x / 1.001x")
+def test_explicit_coupling_keeps_the_box_in_the_water():
+    """The box stays in the water: smallest draft after 5 frames above 0.3 d, mean draft over 0.2-1 s within 15 %
+    (same run as the test above)."""
+    r = _floating_box_cached("explicit")
+    assert np.min(r[5:, 0]) > 0.3, np.min(r[5:, 0])
+    assert np.mean(r[20:, 0]) == pytest.approx(1.0, rel=0.15), np.mean(r[20:, 0])

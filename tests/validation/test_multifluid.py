@@ -81,15 +81,16 @@ def _layers(redistribution: float, seconds: float):
     return interface_profile(q, lower, info["spacing"]), info["spacing"]
 
 
+@pytest.mark.xfail(strict=True, reason="the overturning is chaotic and the bounds held for one sample: misplaced / "
+                   "std 3 % / 0.68 dx (2026-12-15 code), but 2.25 % / 1.14 dx, 1.75 % / 1.34 dx and std 1.10 dx with "
+                   "its water viscosity at 1.3x / 0.7x / 1.001x; with the Morris viscosity 3.75 % / 1.41 dx (free "
+                   "slip) and 6.25 % / 2.12 dx (no-slip walls, the default; measured 2026-12-25)")
 def test_immiscible_layers_settle_with_redistribution():
-    """Water (1000) over oil (800), 400 particles: after 6 s the water is below (misplaced <= 10 %) and the interface
-    is about flat (column-to-column std <= 2.5 spacings). Needs ``redistribution = 0.3`` (see the strict xfail
-    below). The overturning is chaotic, so the bounds cover the samples: misplaced / std 3 % / 0.68 dx (2026-12-15
-    code), 2.25 % / 1.14, 1.75 % / 1.34 with its water viscosity at 1.3x / 0.7x (std 1.10 at 1.001x); with the
-    Morris viscosity 3.75 % / 1.41 (free slip) and 6.25 % / 2.12 (no-slip walls, 2026-12-25)."""
+    """Water (1000) over oil (800), 400 particles: after 6 s the water is below (misplaced <= 5 %) and the interface
+    is flat (column-to-column std <= 1 spacing). Needs ``redistribution = 0.3`` (see the strict xfail below)."""
     (misplaced, mean, std), dx = _layers(0.3, 6.0)
-    assert misplaced <= 0.10, misplaced
-    assert std <= 2.5 * dx, std / dx
+    assert misplaced <= 0.05, misplaced
+    assert std <= 1.0 * dx, std / dx
 
 
 @pytest.mark.xfail(strict=True, reason="the default solver (no redistribution) reaches NaN at ~1.75 s in the "

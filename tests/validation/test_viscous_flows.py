@@ -82,6 +82,28 @@ def test_periodic_lattice_translates_unchanged():
     assert x[:, [0, 2]].min() >= 0.0 and x[:, [0, 2]].max() < 1.0  # kept inside the period
 
 
+def test_periodic_lattice_3d():
+    """3D, periodic along all three axes (8^3 lattice, the smallest period of 3 supports is 6.6 spacings), moving
+    diagonally for 20 frames: every particle keeps its 32 lattice neighbours, the velocity stays uniform and the
+    positions stay inside the box."""
+    dx, L = 0.01, 0.08
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    nn.add_fluid_box(b, lower=(0.0, 0.0, 0.0), upper=(L, L, L), spacing=dx, material=nn.FluidMaterial(),
+                     velocity=(0.3, -0.2, 0.1))
+    m = b.finalize("cpu")
+    s = nn.SolverNonlocalSPH(m, nn.SolverNonlocalSPH.Config(periodic=((0.0, L),) * 3, free_surface=False))
+    st = m.state()
+    for _ in range(20):
+        s.step(st, st, None, None, 0.02)
+    n = s.neighbors.n.numpy()
+    assert n.min() == 32 and n.max() == 32
+    assert np.abs(st.particle_qd.numpy() - np.array([0.3, -0.2, 0.1])).max() < 1e-3
+    x = st.particle_q.numpy()
+    assert x.min() >= 0.0 and x.max() < L
+    with pytest.raises(ValueError, match="tuple of three axes"):
+        nn.SolverNonlocalSPH(m, nn.SolverNonlocalSPH.Config(periodic=0.08))
+
+
 def test_taylor_green_decay_card4():
     """Card 4 at 50 x 50, Re = 100, to t = 1 s, with ``free_surface=False`` and ``redistribution=0.3``: the vortex's
     amplitude (the velocities projected on the closed-form mode) decays at the closed-form rate within 5 % (the

@@ -817,13 +817,16 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
             if self.max_neighbors is not None and self.max_neighbors < 4:
                 bad("max_neighbors", "must be >= 4")
             if self.periodic is not None:
+                if not isinstance(self.periodic, (tuple, list)):
+                    bad("periodic", "must be a tuple of three axes (x, y, z), each (lower, upper) [m] or None")
                 spans = tuple(self.periodic)
                 if len(spans) != 3:
                     bad("periodic", "must give three axes (x, y, z), each (lower, upper) [m] or None")
                 for a, span in enumerate(spans):
                     if span is None:
                         continue
-                    if (len(span) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in span)
+                    if (not isinstance(span, (tuple, list)) or len(span) != 2
+                            or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in span)
                             or not span[1] > span[0]):
                         bad("periodic", f"axis {a}: must be (lower, upper) with finite lower < upper [m], or None")
                     if self.dimension == 2 and a == self.plane_axis:
