@@ -19,7 +19,7 @@ from __future__ import annotations
 import warp as wp
 
 __all__ = ["CellGrid", "NeighborList", "Periodic", "build_neighbor_list", "cell_bucket", "cell_of", "min_image",
-           "open_cells", "periodic_cells"]
+           "open_cells", "periodic_cells", "wrap_position"]
 
 
 @wp.func
@@ -50,6 +50,18 @@ def min_image(d: wp.vec3, period: wp.vec3) -> wp.vec3:
         L = period[a]
         if L > 0.0:
             r[a] = d[a] - L * wp.floor(d[a] / L + 0.5)
+    return r
+
+
+@wp.func
+def wrap_position(x: wp.vec3, lo: wp.vec3, period: wp.vec3) -> wp.vec3:
+    """The position ``x`` [m] moved by whole periods into ``[lo, lo + period)`` (axes with ``period[a] = 0`` are left
+    alone)."""
+    r = x
+    for a in range(3):
+        L = period[a]
+        if L > 0.0:
+            r[a] = x[a] - L * wp.floor((x[a] - lo[a]) / L)
     return r
 
 

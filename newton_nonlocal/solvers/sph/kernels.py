@@ -27,7 +27,7 @@ printed eq. (83) has the opposite sign of ``n_ij``.
 import warp as wp
 
 from ...core.boundary import ShapeSet, add_wrench, advance_pose, scalar_table_lookup, shape_query, shape_slot, shape_span, sweep_shape, table_lookup  # noqa: F401 (add_wrench: used by the solver)
-from ...core.neighbors import min_image
+from ...core.neighbors import min_image, wrap_position
 from ...core.kernels import cubic_kernel, cubic_kernel_derivative, pair_weight, speed_max  # noqa: F401 (speed_max: used by the solver)
 
 
@@ -73,12 +73,7 @@ def periodic_wrap(x: wp.vec3, proto: Prototype) -> wp.vec3:
     """The position ``x`` [m] moved by whole periods into ``[lo, lo + period)`` along the periodic axes."""
     if proto.periodic == 0:
         return x
-    r = x
-    for a in range(3):
-        L = proto.period[a]
-        if L > 0.0:
-            r[a] = x[a] - L * wp.floor((x[a] - proto.lo[a]) / L)
-    return r
+    return wrap_position(x, proto.lo, proto.period)
 
 
 @wp.struct
