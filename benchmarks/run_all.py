@@ -23,6 +23,9 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
     (``docs/data/mixing_cost.csv``, ``docs/img/mixing_cost.png``);
 4e2. ``viscous_cost.py``: the viscosity against the Taylor-Green vortex (card 4) and start-up Poiseuille and Couette
     flow (card 5) for spacings and particle-order knobs (``docs/data/viscous_cost.csv``, ``docs/img/viscous_cost.png``);
+4e3. ``rest_stability.py``: card 2's fluid at rest, the gravity formulation and the density feedback (a closed box,
+    the open tank, the linearised substep's growth rate) (``docs/data/rest_stability.csv``,
+    ``docs/img/rest_stability.png``);
 4f. ``coupling_cost.py``: the peridynamics-rigid lagged coupling against its step rate (a box at rest on a pad:
     wrench error; a 2 m/s impact: energy gained) (``docs/data/coupling_cost.csv``, ``docs/img/coupling_cost.png``);
 4f2. ``pd_contact_cost.py --docs``: the peridynamic body-body contact's ``contact_tolerance`` against its passes and
@@ -114,6 +117,10 @@ def run_studies(out: Path) -> list[str]:
     shutil.copy(out / "viscous_cost.csv", DATA / "viscous_cost.csv")
     shutil.copy(out / "viscous_cost.png", IMG / "viscous_cost.png")
     log.append(f"viscous_cost.py: {w:.0f} s")
+    w = _run("rest_stability.py", [], out)
+    shutil.copy(out / "rest_stability.csv", DATA / "rest_stability.csv")
+    shutil.copy(out / "rest_stability.png", IMG / "rest_stability.png")
+    log.append(f"rest_stability.py: {w:.0f} s")
     w = _run("coupling_cost.py", [], out)
     shutil.copy(out / "coupling_cost.csv", DATA / "coupling_cost.csv")
     shutil.copy(out / "coupling_cost.png", IMG / "coupling_cost.png")
@@ -326,9 +333,10 @@ def compose(log: list[str]) -> Path:
                 text = ("Error: the largest relative error of the centreline speed at the card's four times "
                         "(0.0225-0.225 s) against the series solution (Morris, Fox & Zhu 1997), plates 1 mm apart, "
                         "periodic in x (`benchmarks/viscous_cost.py`, `scenes.run_channel_flow`, "
-                        "`free_surface=False, density_feedback=0`). Knob: the spacing (the substep follows the "
-                        "viscous limit 0.1 dx^2 / nu). ")
-                pts = [(f"{r['resolution']} across ({r['particles']} particles)", float(r["error"]),
+                        "`free_surface=False`). Knobs: the spacing (the substep follows the viscous limit 0.1 dx^2 / "
+                        "nu) and the feedback (`density_feedback=0`, or the default feedback with "
+                        "`feedback_time=\"cfl\"`, relaxed over the advective CFL step). ")
+                pts = [(f"{r['setting']}, {r['resolution']} across ({r['particles']} particles)", float(r["error"]),
                         float(r["wall_s_per_sim_s"])) for r in sel]
                 head = ["| setting | centreline error | wall / sim s | Pareto |", "|---|---|---|---|"]
             img = ["![viscosity accuracy vs cost](img/viscous_cost.png)", ""] if case == "taylor_green" else []
@@ -336,6 +344,29 @@ def compose(log: list[str]) -> Path:
                       text + "Cost: wall time per simulated second on the 2-core CPU. **P** marks the Pareto front. "
                       "GPU rows (H200): `docs/data/viscous_cost_h200_20261225.log`.", ""] + img + head
             lines += _pareto_lines(pts, lambda e, c: f"{e:.4f} | {c:.1f} s", sort=False)
+    if (DATA / "rest_stability.csv").exists():
+        rows = _rows(DATA / "rest_stability.csv")
+        lines += ["", "## SolverNonlocalSPH: a fluid at rest (card 2)", "",
+                  "Error: the largest spurious speed after 1 s in units of card 2's band 1e-3 sqrt(g H) (1.4 mm/s), "
+                  "2D water at 2 cm spacing, frames of 1/60 s: a closed box full of water (walls, floor, lid, "
+                  "`free_surface=False`) and the card's open tank (W = 0.4 m, H = 0.2 m) "
+                  "(`benchmarks/rest_stability.py`, `scenes.closed_box_2d`, `scenes.hydrostatic_tank_2d`). Knobs: "
+                  "`gravity_potential` (gravity in the pressure unknown) and `density_feedback`. Cost: wall time "
+                  "per simulated second on the 2-core CPU. The `linear` rows: the growth rate ln|lambda| / dt of "
+                  "the fastest mode of the linearised substep at rest (`scenes.rest_jacobian_eigenvalues`, a "
+                  "closed slab periodic in x); 0 means no mode grows. **P** marks the Pareto front.", "",
+                  "![rest accuracy vs cost](img/rest_stability.png)", "",
+                  "| setting | x band (max speed) | wall / sim s | Pareto |", "|---|---|---|---|"]
+        pts = [(f"{r['case']}, {'potential' if r['gravity_potential'] == 'True' else 'default'}, feedback "
+                f"{r['density_feedback']} (RMS {float(r['vrms']):.1e} m/s)", float(r["band_multiple"]),
+                float(r["wall_s_per_sim_s"])) for r in rows
+               if r["case"] != "linear" and r["band_multiple"] not in ("", "nan")]
+        lines += _pareto_lines(pts, lambda e, c: f"{e:.2f} | {c:.2f} s", sort=False)
+        lin = [r for r in rows if r["case"] == "linear"]
+        if lin:
+            lines += ["", "| linearised rest | dt [s] | growth [1/s] |", "|---|---|---|"]
+            lines += [f"| {'potential' if r['gravity_potential'] == 'True' else 'default'} | {r['dt']} | "
+                      f"{float(r['growth_per_s']):.2f} |" for r in lin]
     if (DATA / "capillary_waves.csv").exists():
         rows = _rows(DATA / "capillary_waves.csv")
         pts = [(f"{r['setting']} ({r['particles']} particles)", abs(float(r["speed_error"])),

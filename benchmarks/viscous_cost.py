@@ -8,7 +8,9 @@ Cases (periodic domains, ``Config.free_surface = False``):
   the end and the spurious speed. Knobs: the spacing (20 ... 70 across), ``redistribution`` and
   ``density_feedback``.
 - card 5, start-up Poiseuille and Couette flow between plates 1 mm apart for 0.5 s
-  (:func:`newton_nonlocal.scenes.run_channel_flow`, ``density_feedback = 0``): error = the largest centreline error
+  (:func:`newton_nonlocal.scenes.run_channel_flow`, ``density_feedback = 0``, and the default feedback with
+  ``feedback_time = "cfl"``): error = the largest
+  centreline error
   at the card's four times, relative; also the profile's L_inf error at the end and the wall slip. Knob: the spacing
   (10 ... 40 across).
 
@@ -60,16 +62,19 @@ def taylor_green_rows(resolutions, variants, device="cpu") -> list[dict]:
 
 def channel_rows(resolutions, device="cpu") -> list[dict]:
     rows = []
-    for kind in ("poiseuille", "couette"):
+    for kind, setting, fb in (("poiseuille", "density_feedback 0", {"density_feedback": 0.0}),
+                              ("couette", "density_feedback 0", {"density_feedback": 0.0}),
+                              ("poiseuille", "feedback over the CFL step", {"feedback_time": "cfl"}),
+                              ("couette", "feedback over the CFL step", {"feedback_time": "cfl"})):
         for res in resolutions:
-            r = run_channel_flow(kind, resolution=res, seconds=0.5, density_feedback=0.0, device=device)
+            r = run_channel_flow(kind, resolution=res, seconds=0.5, device=device, **fb)
             early = r["times"] < 0.3
             err = np.abs(r["centre"][early] / r["centre_ref"][early] - 1.0)
-            row = {"case": kind, "setting": "density_feedback 0", "resolution": res, "particles": r["particles"],
+            row = {"case": kind, "setting": setting, "resolution": res, "particles": r["particles"],
                    "error": float(np.max(err)), "linf": r["linf"], "slip": r["slip"],
                    "wall_s_per_sim_s": r["wall_s_per_sim_s"]}
             rows.append(row)
-            print(f"{kind} {res} across: centreline error {row['error']:.4f} at {CHANNEL_TIMES}, L_inf "
+            print(f"{kind} ({setting}) {res} across: centreline error {row['error']:.4f} at {CHANNEL_TIMES}, L_inf "
                   f"{row['linf']:.4f}, slip {row['slip']:+.4f} ({row['wall_s_per_sim_s']:.1f} wall s / sim s)",
                   flush=True)
     return rows
@@ -89,6 +94,7 @@ def main(argv=None) -> int:
     tg_res = a.tg_resolutions or ([20, 30] if a.quick else [20, 30, 50, 70])
     variants = [("redistribution 0.3", {"redistribution": 0.3}),
                 ("redistribution 0.3, feedback 0.3", {"redistribution": 0.3, "density_feedback": 0.3}),
+                ("redistribution 0.3, feedback over the CFL step", {"redistribution": 0.3, "feedback_time": "cfl"}),
                 ("default (no redistribution)", {})]
     if a.variants:
         variants = [v for v in variants if v[0] in a.variants]

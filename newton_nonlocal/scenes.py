@@ -20,6 +20,8 @@ from .materials import ElasticMaterial, FluidMaterial, GranularMaterial, Plastic
 from .solvers.sph.solver_nonlocal_sph import SolverNonlocalSPH
 
 __all__ = [
+    "closed_box_2d",
+    "rest_jacobian_eigenvalues",
     "Cantilever",
     "Drop",
     "cantilever",
@@ -89,6 +91,68 @@ def hydrostatic_tank_2d(*, W: float = 1.0, H: float = 0.5, resolution: int = 40,
     _wall(b, (-t, 0.0, H), (t, 0.5, H), "left_wall")
     _wall(b, (W + t, 0.0, H), (t, 0.5, H), "right_wall")
     return b, {"W": W, "H": H, "spacing": dx}
+
+
+def closed_box_2d(*, W: float = 0.4, H: float = 0.2, resolution: int = 10, periodic_x: bool = False,
+                  material=WATER_INVISCID):
+    """A 2D box W x H full of fluid at rest (spacing H / resolution, x-z plane): floor, lid and, unless
+    ``periodic_x``, two side walls; no air (run it with ``Config.free_surface=False``, and with
+    ``Config.periodic=((0, W), None, None)`` when ``periodic_x``). Card 2's tank without its free surface: the bulk
+    and the walls alone (docs/sph.md, "Tank at rest"). Returns ``(builder, info)``."""
+    dx = H / resolution
+    b = newton.ModelBuilder()
+    add_fluid_box(b, lower=(0.0, -0.5 * dx, 0.0), upper=(W, 0.5 * dx, H), spacing=dx, material=material, dimension=2)
+    b.add_ground_plane()
+    t = 0.05
+    if not periodic_x:
+        _wall(b, (-t, 0.0, H), (t, 0.5, H), "left_wall")
+        _wall(b, (W + t, 0.0, H), (t, 0.5, H), "right_wall")
+    _wall(b, (0.5 * W, 0.0, H + t), (0.5 * W + 2.0 * t, 0.5, t), "lid")
+    return b, {"W": W, "H": H, "spacing": dx}
+
+
+def rest_jacobian_eigenvalues(*, gravity_potential: bool, dt: float = 0.005, resolution: int = 10,
+                              position_step: float = 1.0e-2, velocity_step: float = 0.1) -> np.ndarray:
+    """Eigenvalues of the linearised substep at rest: the finite-difference Jacobian of one substep of
+    :class:`SolverNonlocalSPH` with respect to the in-plane positions and velocities, on a closed slab periodic in x
+    (``closed_box_2d(W=H, periodic_x=True)``, resolution x resolution particles, floor and lid, no air), with exact
+    solves, no warm start and no density feedback so that the substep is a function of the state alone. |lambda| > 1
+    is a mode that grows at ``ln |lambda| / dt`` per second. Central differences of ``position_step`` spacings and
+    ``velocity_step`` g dt (float32 needs steps this large for a clean difference; 1e-4 gave noise of ~3e-3 in
+    lambda). Cost: 8 resolution^2 substeps (10: ~5 s on the CPU)."""
+    H = 0.02 * resolution
+    b, info = closed_box_2d(W=H, H=H, resolution=resolution, periodic_x=True)
+    m = b.finalize("cpu")
+    cfg = SolverNonlocalSPH.Config(dimension=2, free_surface=False, periodic=((0.0, H), None, None),
+                                   density_feedback=0.0, warm_start=False, relative_tolerance=0.0,
+                                   density_tolerance=1e-9, max_pressure_iterations=2000, max_substeps=1, cfl=1.0,
+                                   cavitation_threshold=None, gravity_potential=gravity_potential)
+    solver = SolverNonlocalSPH(m, cfg)
+    s0, s1 = m.state(), m.state()
+    q0 = m.particle_q.numpy().copy()
+    n, dx, g = len(q0), info["spacing"], 9.81
+
+    def step(y):
+        q = q0.copy()
+        q[:, 0], q[:, 2] = y[:n], y[n : 2 * n]
+        v = np.zeros((n, 3), np.float32)
+        v[:, 0], v[:, 2] = y[2 * n : 3 * n], y[3 * n :]
+        s0.particle_q.assign(q.astype(np.float32))
+        s0.particle_qd.assign(v)
+        solver.step(s0, s1, None, None, dt)
+        q1, v1 = s1.particle_q.numpy(), s1.particle_qd.numpy()
+        return np.concatenate([q1[:, 0] - y[:n], q1[:, 2] - y[n : 2 * n], v1[:, 0], v1[:, 2]]).astype(np.float64)
+
+    y0 = np.concatenate([q0[:, 0], q0[:, 2], np.zeros(2 * n)]).astype(np.float64)
+    J = np.zeros((4 * n, 4 * n))
+    for k in range(4 * n):
+        e = position_step * dx if k < 2 * n else velocity_step * g * dt
+        yp, ym = y0.copy(), y0.copy()
+        yp[k] += e
+        ym[k] -= e
+        J[:, k] = (step(yp) - step(ym)) / (2.0 * e)
+    J[: 2 * n, : 2 * n] += np.eye(2 * n)  # step() returns the displacement
+    return np.linalg.eigvals(J)
 
 
 def inverted_tube_2d(*, W: float = 0.04, H: float = 0.1, resolution: int = 20, top: float = 0.3,

@@ -120,6 +120,16 @@ def test_taylor_green_decay_card4():
     assert abs(r["ek"][-1] / r["ek"][0] / r["ek_ratio_exact"] - 1.0) < 0.10
 
 
+def test_taylor_green_feedback_over_the_cfl_step():
+    """The set-up above with ``feedback_time="cfl"`` (the feedback relaxed over the advective CFL step, twice the
+    viscous substep here): the spurious part of the motion stays below 1 % of U (measured 0.63 %, against 2.2 % per
+    substep) and the amplitude decay within 5 % of the closed-form rate (measured -2.4 %)."""
+    r = run_taylor_green(resolution=50, seconds=1.0, free_surface=False, redistribution=0.3, feedback_time="cfl")
+    assert r["solver"].stats()["nan_particles"] == 0
+    assert r["noise"] < 0.01, r["noise"]
+    assert abs(r["amplitude_rate"] / r["rate_exact"] - 1.0) < 0.05, r["amplitude_rate"]
+
+
 @pytest.mark.xfail(strict=True, reason="card 4's L1 band: L1(|u| - |u_ex|) / mean |u_ex| at t = 2 s is 8.5 % at 50 x 50 "
                    "with redistribution 0.3 (4.5 % with density_feedback 0.3), against 2 %: the particles' spurious "
                    "motion (measured 2026-12-25)")
@@ -129,12 +139,16 @@ def test_taylor_green_l1_card4():
 
 
 @pytest.mark.parametrize("kind", ["poiseuille", "couette"])
-def test_channel_start_up_card5(kind):
-    """Card 5, 20 particles across, ``density_feedback=0``: the centreline speed at the card's four times within 2 %
-    of the series (measured: Poiseuille -0.06 / -0.06 / +0.03 / +0.13 %, Couette +1.4 / -0.47 / -0.28 / -0.12 %),
-    the profile at 0.5 s within 1 % of the closed form's peak (0.52 % / 0.06 %) and the wall slip below 1 %
-    (0.52 % / 0.06 %); no vertical motion."""
-    r = run_channel_flow(kind, resolution=20, seconds=0.5, density_feedback=0.0)
+@pytest.mark.parametrize("feedback", [{"density_feedback": 0.0}, {"feedback_time": "cfl"}],
+                         ids=["no feedback", "default feedback over the CFL step"])
+def test_channel_start_up_card5(kind, feedback):
+    """Card 5, 20 particles across: the centreline speed at the card's four times within 2 % of the series
+    (measured with ``density_feedback=0``: Poiseuille -0.06 / -0.06 / +0.03 / +0.13 %, Couette +1.4 / -0.47 / -0.28 /
+    -0.12 %), the profile at 0.5 s within 1 % of the closed form's peak (0.52 % / 0.06 %) and the wall slip below 1 %
+    (0.52 % / 0.06 %); no vertical motion. Also with the default feedback relaxed over the advective CFL step
+    (``feedback_time="cfl"``; the viscous substep is ~1/4 of it; the same to 0.01 pp, 2026-12-25): per substep its
+    pump turns float32 round-off into noise of ~10 % of the flow (docs/sph.md)."""
+    r = run_channel_flow(kind, resolution=20, seconds=0.5, **feedback)
     assert r["solver"].stats()["nan_particles"] == 0
     early = r["times"] < 0.3
     assert np.allclose(r["times"][early], CHANNEL_TIMES)

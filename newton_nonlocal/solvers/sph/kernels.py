@@ -56,6 +56,17 @@ class Prototype:
     free_surface: int  # 0: no air anywhere (Config.free_surface = False)
     visc_scale: float  # lattice calibration of the viscous pair force (core.boundary.viscosity_scale)
     visc_table: wp.array[float]  # no-slip wall table of the viscosity over d in [0, h] (core.boundary.wall_viscosity_table)
+    rho_ref: float  # gravity potential in the pressure (Config.gravity_potential): reference density [kg/m^3]; 0: off
+    gmask: wp.vec3  # 1 on the axes whose gravity enters the potential (0 on periodic axes)
+    xref: wp.vec3  # origin of the potential [m] (the fluid's initial centroid)
+
+
+@wp.func
+def gravity_potential(x: wp.vec3, g: wp.vec3, proto: Prototype) -> float:
+    """``-rho_ref (g . (x - xref))`` [Pa] over the potential's axes: the hydrostatic pressure the modified pressure
+    ``p' = p + phi`` carries (``Config.gravity_potential``; 0 when off)."""
+    gm = wp.cw_mul(g, proto.gmask)
+    return -proto.rho_ref * wp.dot(gm, x - proto.xref)
 
 
 @wp.func
@@ -93,10 +104,11 @@ class SolidSamples:
 
 @wp.kernel
 def init_frame(dt: float, timer: wp.array[float], counters: wp.array[wp.int32]):
-    """timer = [remaining, dt_substep, frame dt]; counters = [substeps taken]."""
+    """timer = [remaining, dt_substep, frame dt, advective CFL step]; counters = [substeps taken]."""
     timer[0] = dt
     timer[1] = 0.0
     timer[2] = dt
+    timer[3] = dt
     counters[0] = 0
 
 
@@ -122,6 +134,7 @@ def choose_substep(
     when fluids mix by the explicit diffusion: dt <= 0.5 / mix_rate (``mix_rate`` [1/s], see :func:`mix_diffuse`)."""
     u = vmax[0] + wp.sqrt(g_mag * dx)
     dt_lim = cfl * dx / wp.max(u, 1.0e-9)
+    timer[3] = dt_lim  # the advective step: the density feedback's relaxation time (compute_rhs)
     if nu_max > 0.0:
         dt_lim = wp.min(dt_lim, 0.1 * dx * dx / nu_max)
     if mix_rate > 0.0:
@@ -170,16 +183,23 @@ def external_forces(
     world: wp.array[wp.int32],
     gravity: wp.array[wp.vec3],
     active: wp.array[wp.int32],
+    material: wp.array[wp.int32],
+    mat_density: wp.array[float],
+    proto: Prototype,
     timer: wp.array[float],
     v_star: wp.array[wp.vec3],
 ):
-    """v* = v + dt (g_world + f / m)."""
+    """v* = v + dt (g_world + f / m), less the part of gravity the pressure potential carries
+    (``rho_ref / rho_i`` of it on the potential's axes, ``Config.gravity_potential``)."""
     i = wp.tid()
     if active[i] == 0:
         v_star[i] = v[i]
         return
     dt = timer[1]
-    v_star[i] = v[i] + dt * (gravity[world[i]] + f[i] * inv_mass[i])
+    g = gravity[world[i]]
+    if proto.rho_ref > 0.0:
+        g = g - (proto.rho_ref / mat_density[material[i]]) * wp.cw_mul(g, proto.gmask)
+    v_star[i] = v[i] + dt * (g + f[i] * inv_mass[i])
 
 
 @wp.kernel
@@ -366,11 +386,14 @@ def compute_weights(
     shapes: ShapeSet,
     proto: Prototype,
     solids: SolidSamples,
+    gravity: wp.array[wp.vec3],
     # outputs
     alpha_hat: wp.array[float],
     a_air: wp.array[float],
     b_inv: wp.array[float],
     density: wp.array[float],
+    phi: wp.array[float],
+    air_phi: wp.array[float],
     stats: wp.array[float],
 ):
     """alpha_hat, air-Dirichlet coefficient a_i, b_i = 1/(rho alpha_hat) and the density estimate. Solid samples
@@ -385,23 +408,44 @@ def compute_weights(
     xi = x[i]
     alpha_b = float(0.0)
     A_b = float(0.0)
+    S_b = wp.vec3(0.0)
     for k in range(nbr_n[i]):
         j = nbr[nbr_start[i] + k]
-        r = wp.length(pair_d(x[j] - xi, proto.periodic, proto.period))
+        d = pair_d(x[j] - xi, proto.periodic, proto.period)
+        r = wp.length(d)
         w = pair_weight(r, proto.h, proto.dim)
         alpha_b += w
         A_b += w / (r * r)
+        S_b += w / (r * r) * d
     if solids.count > 0:
         for k in range(solids.n[i]):
             j = solids.nbr[solids.start[i] + k]
-            r = wp.max(wp.length(pair_d(x[j] - xi, proto.periodic, proto.period)), 1.0e-3 * proto.dx)
+            d = pair_d(x[j] - xi, proto.periodic, proto.period)
+            r = wp.max(wp.length(d), 1.0e-3 * proto.dx)
             w = solids.psi[j] * pair_weight(r, proto.h, proto.dim)
             alpha_b += w
             A_b += w / (r * r)
+            S_b += w / (r * r) * d
     alpha_s, A_s = _wall_sums(shapes, xi, world[i], proto)
     ah = wp.max(proto.alpha0, alpha_b)
     alpha_hat[i] = ah
-    a_air[i] = float(proto.free_surface) * wp.max(proto.A0 - A_b - A_s, 0.0)
+    a = float(proto.free_surface) * wp.max(proto.A0 - A_b - A_s, 0.0)
+    a_air[i] = a
+    if proto.rho_ref > 0.0:
+        # the gravity potential at the particle and at the free surface its air pairs see. The air pairs are the
+        # missing neighbours (zeroth moment a_i, first moment miss = -(S_b + S_s)), each a ghost with p = 0 half way
+        # to it (AIR_DIRICHLET); the potential is linear, so their weighted mean is the potential at
+        # x_i + miss / (2 a_i), the mean midpoint (on a lattice surface half a spacing above the top layer)
+        g = gravity[wp.max(world[i], 0)]
+        phi[i] = gravity_potential(xi, g, proto)
+        xs = xi
+        if a > 1.0e-6 * proto.A0:
+            c = 0.5 * (-(S_b + wall_gradient_sum(shapes, proto, xi, world[i]))) / a
+            cl = wp.length(c)
+            if cl > 0.5 * proto.h:  # a deficit too small to tell where it lies
+                c = c * (0.5 * proto.h / cl)
+            xs = xi + c
+        air_phi[i] = gravity_potential(xs, g, proto)
     rho0 = mat_density[material[i]]
     b_inv[i] = 1.0 / (rho0 * ah)
     ratio = (proto.w0 + alpha_b + alpha_s) / (proto.w0 + proto.alpha0)
@@ -465,9 +509,12 @@ def compute_rhs(
     density: wp.array[float],
     pressure: wp.array[float],
     density_feedback: float,
+    feedback_cfl: int,
     warm_start: float,
     air_pressure: wp.array[float],
     has_air_pressure: int,
+    phi: wp.array[float],
+    air_phi: wp.array[float],
     solids: SolidSamples,
     timer: wp.array[float],
     # outputs
@@ -525,11 +572,23 @@ def compute_rhs(
     diag += 1.0e-6 * proto.A0 * bi  # regularises fluid pockets without any free surface
     rho0 = mat_density[material[i]]
     e = wp.max(density[i] / rho0 - 1.0, 0.0)
-    rhs[i] = density_feedback * e / float(proto.dim) - dt * div
+    # Config.feedback_time = "cfl": the feedback relaxes the compression over the advective CFL step, not over a
+    # substep that viscosity, mixing or capillary waves made shorter (removing it within one short substep is a
+    # velocity e dx / dt that grows as the substep shrinks: the feedback pump, docs/sph.md)
+    fb = density_feedback
+    if feedback_cfl != 0:
+        fb = density_feedback * wp.min(dt / wp.max(timer[3], 1.0e-30), 1.0)
+    rhs[i] = fb * e / float(proto.dim) - dt * div
+    P = float(0.0)  # the air's (modified) pressure at the surface
+    p_i = pressure[i]
     if has_air_pressure != 0:
-        rhs[i] += AIR_DIRICHLET * a_air[i] * bi * air_pressure[i] * dt * dt
+        P = air_pressure[i]
+    if proto.rho_ref > 0.0:
+        P += air_phi[i]
+        p_i += phi[i]
+    rhs[i] += AIR_DIRICHLET * a_air[i] * bi * P * dt * dt
     diag_inv[i] = 1.0 / diag
-    s[i] = warm_start * pressure[i] * dt * dt
+    s[i] = warm_start * p_i * dt * dt
 
 
 @wp.kernel
@@ -672,6 +731,8 @@ def apply_pressure(
     s: wp.array[float],
     air_pressure: wp.array[float],
     has_air_pressure: int,
+    phi: wp.array[float],
+    gravity: wp.array[wp.vec3],
     plane_axis: int,
     solids: SolidSamples,
     timer: wp.array[float],
@@ -724,11 +785,22 @@ def apply_pressure(
         s_air = float(0.0)
         if has_air_pressure != 0:
             s_air = air_pressure[i] * dt * dt
+        if proto.rho_ref > 0.0:
+            # with the gravity potential each ghost carries p' = 2 phi(midpoint) - p'_i: sum w (p'_ghost - p'_i) d / r^2
+            # = 2 (phi_i - p'_i) S_a + M_air grad(phi); M_air (the completed air moment) lets an isolated particle
+            # fall at g
+            s_air += phi[i] * dt * dt
+            M_air = M - M_b - 1.0e-3 * (proto.alpha0 / float(proto.dim)) * wp.identity(3, dtype=float)
+            gphi = -proto.rho_ref * wp.cw_mul(gravity[wp.max(world[i], 0)], proto.gmask)
+            grad += (dt * dt) * (M_air * gphi)
         grad += 2.0 * (s_air - si) * S_a
     # reconstruct the particle velocity from its pair velocities (moment inverse; see docstring)
     # (inverted in units of the prototype moment: M's determinant over- or underflows float32 below ~0.1 mm spacing)
     v[i] = vi - (ah * b_inv[i] / (dt * full)) * (wp.inverse(M / full) * grad)
-    pressure[i] = si / (dt * dt)
+    p_i = si / (dt * dt)
+    if proto.rho_ref > 0.0:
+        p_i -= phi[i]  # the physical pressure
+    pressure[i] = p_i
 
 
 @wp.func
@@ -1084,16 +1156,18 @@ def min_wall_distance(
 @wp.kernel
 def cavitate(active: wp.array[wp.int32], density: wp.array[float], material: wp.array[wp.int32],
              mat_density: wp.array[float], threshold: float, air_pressure: wp.array[float], has_air_pressure: int,
-             timer: wp.array[float], s: wp.array[float]):
+             phi: wp.array[float], proto: Prototype, timer: wp.array[float], s: wp.array[float]):
     """Clamp the pressure of under-dense particles to >= 0, or to >= the (negative) surface pressure of a concave
     surface when surface tension runs."""
     i = wp.tid()
     if active[i] == 0:
         return
     floor = float(0.0)
+    dt = timer[1]
     if has_air_pressure != 0:
-        dt = timer[1]
         floor = wp.min(air_pressure[i] * dt * dt, 0.0)
+    if proto.rho_ref > 0.0:
+        floor += phi[i] * dt * dt  # the clamp is on the physical pressure
     if density[i] < (1.0 - threshold) * mat_density[material[i]] and s[i] < floor:
         s[i] = floor
 

@@ -92,7 +92,8 @@ class _Forces(Effect):
         self.launch(
             kernels.external_forces,
             dim=s._n,
-            inputs=[ctx.v, ctx.f, s._inv_mass, s._world, s.model.gravity, s._active, s._timer],
+            inputs=[ctx.v, ctx.f, s._inv_mass, s._world, s.model.gravity, s._active, s._material, s._mat_density,
+                    s._proto, s._timer],
             outputs=[s._v_star],
             device=s.device,
         )
@@ -288,6 +289,10 @@ class _Pressure(Effect):
         self.atol = cfg.density_tolerance * math.sqrt(max(solver.fluid_count, 1)) / cfg.dimension
         self.coupling = None  # the body_reaction effect, when the fluid pushes dynamic bodies
         self.air_pressure = wp.zeros(1, dtype=float, device=dev)  # placeholder; surface_tension links its own
+        # Config.gravity_potential: the potential at each particle and at its free surface [Pa]
+        m = n if solver._proto.rho_ref > 0.0 else 1
+        self.phi = wp.zeros(m, dtype=float, device=dev)
+        self.air_phi = wp.zeros(m, dtype=float, device=dev)
         self.has_air_pressure = 0
         self._weights_done = False
         groups, ngroups = world_groups(solver.model)  # one CG per world: worlds never see each other
@@ -333,8 +338,8 @@ class _Pressure(Effect):
             kernels.compute_weights,
             dim=s._n,
             inputs=[ctx.x, nl.nbr, nl.n, nl.start, s._active, s._world, s._material, s._mat_density, s._shapes,
-                    s._proto, s._samples],
-            outputs=[self.alpha_hat, self.a_air, self.b_inv, s._density, s._stats],
+                    s._proto, s._samples, s.model.gravity],
+            outputs=[self.alpha_hat, self.a_air, self.b_inv, s._density, self.phi, self.air_phi, s._stats],
             device=s.device,
         )
         self._weights_done = True
@@ -353,8 +358,9 @@ class _Pressure(Effect):
             dim=s._n,
             inputs=[ctx.x, s._v_star, nl.nbr, nl.n, nl.start, s._active, s._world, s._material, s._mat_density,
                     s._shapes, s._proto, self.alpha_hat, self.a_air, self.b_inv, s._density, s._pressure,
-                    s._density_feedback, float(s.config.warm_start), self.air_pressure, self.has_air_pressure,
-                    s._samples, s._timer],
+                    s._density_feedback, 1 if s.config.feedback_time == "cfl" else 0, float(s.config.warm_start),
+                    self.air_pressure, self.has_air_pressure,
+                    self.phi, self.air_phi, s._samples, s._timer],
             outputs=[self.rhs, self.diag_inv, self.s],
             device=dev,
         )
@@ -371,14 +377,14 @@ class _Pressure(Effect):
         if s.config.cavitation_threshold is not None and s.config.free_surface:
             self.launch(kernels.cavitate, dim=s._n,
                         inputs=[s._active, s._density, s._material, s._mat_density, float(s.config.cavitation_threshold),
-                                self.air_pressure, self.has_air_pressure, s._timer],
+                                self.air_pressure, self.has_air_pressure, self.phi, s._proto, s._timer],
                         outputs=[self.s], device=dev)
         self.launch(
             kernels.apply_pressure,
             dim=s._n,
             inputs=[ctx.x, s._v_star, nl.nbr, nl.n, nl.start, s._active, s._world, s._shapes, s._proto,
                     self.alpha_hat, self.a_air, self.b_inv, self.s, self.air_pressure, self.has_air_pressure,
-                    s._plane_axis, s._samples, s._timer],
+                    self.phi, s.model.gravity, s._plane_axis, s._samples, s._timer],
             outputs=[ctx.v, s._pressure],
             device=dev,
         )
@@ -676,11 +682,33 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
         ``density_tolerance`` per substep (a resting column's first substep, a rotating patch)."""
         max_pressure_iterations: int = 100
         """Accuracy knob: cap on CG iterations per substep."""
+        gravity_potential: bool = False
+        """Solve for the modified pressure ``p' = p - rho_ref g . (x - x_ref)`` (``rho_ref``: the density of the most
+        common fluid; ``x_ref``: the fluid's initial centroid) instead of adding ``g dt`` to every velocity: gravity
+        then enters where the air is (each air ghost of the mirrored Dirichlet carries the potential at its
+        midpoint), and a fluid at rest is an exact discrete equilibrium for any particle arrangement (a constant
+        ``p'`` has no pair gradient). Measured (docs/sph.md, "Tank at rest", item 6): a closed 2D box full of water
+        stays at 2.2e-4 m/s after 1 s (default formulation: 0.25 m/s); the linearised substep at rest has no growing
+        mode (default: 3.9 /s at 5 ms). It does not hold an open tank at rest (the free surface keeps the growth),
+        and with it as the default three coupling and wave tests left their bands, so it is opt-in. Fluids of other
+        densities keep ``(1 - rho_ref / rho) g`` as a body force; periodic axes keep their gravity (a potential would
+        jump across the period); with ``body_coupling = "implicit"`` or without gravity it is off. The reported
+        pressure is always the physical one. Cost: one more float per particle stored twice (8 B) and, for surface
+        particles, the solids' gradient sum once more per substep."""
         density_feedback: float | None = None
-        """Fraction of the measured compression removed per substep (0: divergence-free projection only). None
-        (default): 1.0, or 0.0 when surface tension runs: its capillary substeps are far shorter than the CFL step,
-        and removing a drop's sampling compression in one of them kicks with compression x dx / dt (measured on a
-        2D water drop, docs/surface.md)."""
+        """Fraction of the measured compression removed per substep (0: divergence-free projection only; with
+        ``feedback_time = "cfl"`` per advective CFL step). None (default): 1.0, or 0.0 when surface tension runs: its
+        capillary substeps are far shorter than the CFL step, and removing a drop's sampling compression in one of
+        them kicks with compression x dx / dt (measured on a 2D water drop, docs/surface.md)."""
+        feedback_time: str = "substep"
+        """Over what time ``density_feedback`` removes its fraction of the compression. ``"substep"`` (default): each
+        substep. ``"cfl"``: the advective CFL step ``cfl dx / (|v|max + sqrt(g dx))``, a substep of length ``dt``
+        removing the share ``dt / dt_cfl``, so the correction's velocity (about ``compression x dx / dt_cfl``) does not
+        grow when viscosity, mixing or capillary waves make the substep shorter. Measured (docs/sph.md, "Tank at
+        rest", item 7): a creeping channel flow (card 5) runs within its bands with the default feedback only with
+        ``"cfl"`` (per substep the pump turns float32 round-off into noise of ~10 % of the flow); the Taylor-Green
+        vortex's spurious speed drops from 0.022 to 0.006 m/s, but with ``density_feedback = 0.3`` or without
+        redistribution its compression is no longer held and it reaches NaN at 50 across (finite per substep)."""
         cavitation_threshold: float | None = 0.15
         """A particle whose density estimate is more than this fraction below rest (spray, a fragmenting sheet: the
         fluid is no longer a continuum there; also the outermost free-surface layer, whose kernel sum the air cuts
@@ -784,6 +812,8 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
                 bad("max_pressure_iterations", "must be >= 1")
             if self.density_feedback is not None and not (0.0 <= self.density_feedback <= 1.0):
                 bad("density_feedback", "must be in [0, 1]")
+            if self.feedback_time not in ("substep", "cfl"):
+                bad("feedback_time", 'must be "substep" or "cfl"')
             if self.cavitation_threshold is not None and not (0.0 < self.cavitation_threshold < 1.0):
                 bad("cavitation_threshold", "must be in (0, 1) (a relative under-density) or None")
             if not (0.0 < self.cfl <= 1.0):
@@ -942,6 +972,7 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
                                      else np.zeros(2)).astype(np.float32), dtype=float, device=dev)
         self._cells = None  # open domain
         proto.period, proto.lo, proto.periodic = wp.vec3(0.0), wp.vec3(0.0), 0
+        proto.rho_ref, proto.gmask, proto.xref = 0.0, wp.vec3(0.0), wp.vec3(0.0)
         if cfg.periodic is not None and any(span is not None for span in cfg.periodic):
             try:
                 self._cells = periodic_cells(h, cfg.periodic)
@@ -961,6 +992,13 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
         self._shapes, self._shape_ids = build_shape_set(model, solver_name="SolverNonlocalSPH")
         g = model.gravity.numpy()
         self._g_mag = float(np.max(np.linalg.norm(g, axis=1))) if len(g) else 0.0
+        if cfg.gravity_potential and cfg.body_coupling != "implicit" and self._g_mag > 0.0:
+            # the hydrostatic pressure of the most common fluid moves into the unknown (Config.gravity_potential)
+            counts = np.bincount(material[fluid])
+            proto.rho_ref = float(mat_density[int(np.argmax(counts))])
+            mask = [0.0 if (cfg.periodic is not None and cfg.periodic[a] is not None) else 1.0 for a in range(3)]
+            proto.gmask = wp.vec3(*mask)
+            proto.xref = wp.vec3(*np.mean(q[fluid], axis=0).astype(np.float64))
         nu = mat_visc[used] / mat_density[used]
         self._nu_max = float(np.max(nu)) if len(nu) else 0.0
         mat_sigma = (ns.material_surface_tension.numpy() if hasattr(ns, "material_surface_tension")
@@ -983,7 +1021,7 @@ class SolverNonlocalSPH(SolverBase, CouplerHooks):
         self._no_impulse = wp.zeros(1, dtype=wp.spatial_vector, device=dev)
         self._density = wp.zeros(n, dtype=float, device=dev)
         self._pressure = wp.zeros(n, dtype=float, device=dev)
-        self._timer = wp.zeros(3, dtype=float, device=dev)
+        self._timer = wp.zeros(4, dtype=float, device=dev)
         self._counters = wp.zeros(1, dtype=wp.int32, device=dev)
         self._continue = wp.zeros(1, dtype=wp.int32, device=dev)
         self._vmax = wp.zeros(1, dtype=float, device=dev)
