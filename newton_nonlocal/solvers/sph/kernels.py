@@ -62,11 +62,16 @@ class Prototype:
 
 
 @wp.func
+def potential_gravity(g: wp.vec3, proto: Prototype) -> wp.vec3:
+    """The part of gravity ``g`` [m/s^2] the potential carries: its components on the potential's axes."""
+    return wp.cw_mul(g, proto.gmask)
+
+
+@wp.func
 def gravity_potential(x: wp.vec3, g: wp.vec3, proto: Prototype) -> float:
     """``-rho_ref (g . (x - xref))`` [Pa] over the potential's axes: the hydrostatic pressure the modified pressure
     ``p' = p + phi`` carries (``Config.gravity_potential``; 0 when off)."""
-    gm = wp.cw_mul(g, proto.gmask)
-    return -proto.rho_ref * wp.dot(gm, x - proto.xref)
+    return -proto.rho_ref * wp.dot(potential_gravity(g, proto), x - proto.xref)
 
 
 @wp.func
@@ -198,7 +203,7 @@ def external_forces(
     dt = timer[1]
     g = gravity[world[i]]
     if proto.rho_ref > 0.0:
-        g = g - (proto.rho_ref / mat_density[material[i]]) * wp.cw_mul(g, proto.gmask)
+        g = g - (proto.rho_ref / mat_density[material[i]]) * potential_gravity(g, proto)
     v_star[i] = v[i] + dt * (g + f[i] * inv_mass[i])
 
 
@@ -791,7 +796,7 @@ def apply_pressure(
             # fall at g
             s_air += phi[i] * dt * dt
             M_air = M - M_b - 1.0e-3 * (proto.alpha0 / float(proto.dim)) * wp.identity(3, dtype=float)
-            gphi = -proto.rho_ref * wp.cw_mul(gravity[wp.max(world[i], 0)], proto.gmask)
+            gphi = -proto.rho_ref * potential_gravity(gravity[wp.max(world[i], 0)], proto)
             grad += (dt * dt) * (M_air * gphi)
         grad += 2.0 * (s_air - si) * S_a
     # reconstruct the particle velocity from its pair velocities (moment inverse; see docstring)
