@@ -1637,6 +1637,160 @@ def deform_vertices(
 
 
 
+# ----------------------------------------------------------------------------- static relaxation
+# relax scalars: 0 kinetic energy of the last iteration, 1 of this one, 2 iterations of the current phase, 3 largest
+# displacement since the last check [m], 4 viscous damping per iteration (0 during the probe), 5 phase (0 probe,
+# 1 relaxation)
+RX_KE_PREV, RX_KE, RX_ITER, RX_MOTION, RX_DAMP, RX_PHASE = 0, 1, 2, 3, 4, 5
+
+
+@wp.func
+def static_force(i: int, y_buf: wp.array2d[wp.vec3], bond_start: wp.array[wp.int32], bond_j: wp.array[wp.int32],
+                 bond_xi: wp.array[wp.vec3], vol: wp.array[float], coef: wp.array[wp.vec4], damp: wp.array[float],
+                 F: wp.array[wp.mat33], G: wp.array[wp.mat33], fp: wp.array[wp.mat33], plastic: int):
+    """Elastic force on particle ``i`` at the iterate ``y_buf[0]`` with the targets of the last local step,
+    ``sum_j (K_ij Y - k_i t_i - k_j t_j)`` [N] (the global step's right-hand side of eq. 116 without inertia and
+    damping: the same :func:`bond_rhs`), and its bond stiffness ``sum_j K_ij`` [N/m]."""
+    yi = y_buf[0, i]
+    r = wp.vec3(0.0)
+    diag = float(0.0)
+    for b in range(bond_start[i], bond_start[i + 1]):
+        j = bond_j[b]
+        if j == i:  # broken bond
+            continue
+        Y = y_buf[0, j] - yi
+        Kij, t = bond_rhs(i, j, bond_xi[b], Y, Y, vol, coef, damp, F, G, 0.0, fp, plastic)
+        diag += Kij
+        r += Kij * Y - t
+    return r, diag
+
+
+@wp.kernel
+def relax_offset(
+    y_buf: wp.array2d[wp.vec3],
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    vol: wp.array[float],
+    coef: wp.array[wp.vec4],
+    damp: wp.array[float],
+    F: wp.array[wp.mat33],
+    G: wp.array[wp.mat33],
+    fp: wp.array[wp.mat33],
+    plastic: int,
+    free: wp.array[wp.int32],
+    offset: wp.array[wp.vec3],
+):
+    """``offset`` = the elastic force at the starting iterate (the probe of :func:`relax_decide` subtracts it)."""
+    i = wp.tid()
+    if free[i] == 0:
+        return
+    r, diag = static_force(i, y_buf, bond_start, bond_j, bond_xi, vol, coef, damp, F, G, fp, plastic)
+    offset[i] = r
+
+
+@wp.kernel
+def relax_velocity(
+    y_buf: wp.array2d[wp.vec3],
+    bond_start: wp.array[wp.int32],
+    bond_j: wp.array[wp.int32],
+    bond_xi: wp.array[wp.vec3],
+    vol: wp.array[float],
+    coef: wp.array[wp.vec4],
+    damp: wp.array[float],
+    F: wp.array[wp.mat33],
+    G: wp.array[wp.mat33],
+    fp: wp.array[wp.mat33],
+    plastic: int,
+    mass: wp.array[float],
+    free: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    gravity: wp.array[wp.vec3],
+    f_ext: wp.array[wp.vec3],
+    offset: wp.array[wp.vec3],
+    vel: wp.array[wp.vec3],
+    rx: wp.array[float],
+):
+    """Dynamic relaxation, one iteration's velocity: the out-of-balance force ``m_i g + f_i`` + the elastic force
+    (:func:`static_force`; during the probe minus its value at the start, so that only the load drives the probe)
+    over the particle's bond stiffness (Jacobi mass scaling: a unit step is stable), added to its damped
+    velocity; ``rx[RX_KE] +=`` the kinetic energy ``sum_j K_ij |v|^2``."""
+    i = wp.tid()
+    if free[i] == 0:
+        return
+    w = world[i]
+    if w < 0:
+        w = 0
+    r, diag = static_force(i, y_buf, bond_start, bond_j, bond_xi, vol, coef, damp, F, G, fp, plastic)
+    r += mass[i] * gravity[w] + f_ext[i]
+    if rx[RX_PHASE] == 0.0:
+        r -= offset[i]
+    if diag <= 0.0:
+        return
+    v = (1.0 - rx[RX_DAMP]) * vel[i] + r / diag
+    vel[i] = v
+    wp.atomic_add(rx, RX_KE, diag * wp.length_sq(v))
+
+
+@wp.kernel
+def relax_decide(rx: wp.array[float], flag: wp.array[wp.int32]):
+    """The damping of the relaxation. The relaxation is critically damped for its slowest mode when the velocity
+    loses ``2 omega`` per iteration, ``omega`` that mode's angular frequency per iteration. A *probe* measures it:
+    from the rest configuration, driven by the load alone (its out-of-balance elastic force, round-off, is
+    subtracted), the kinetic energy first peaks after a quarter period of the mode the load excites most, ``k``
+    iterations: ``omega = pi / (2 k)``. (Probed from a deformed start instead, the float32 round-off of the
+    elastic forces, ~1.5 x a beam particle's weight, excited fast modes first: a pre-bent beam measured 5x the
+    damping and took 4x the iterations, measured.) ``flag`` then tells :func:`relax_move` to return to the start, and the
+    relaxation proper runs with viscous damping ``pi / k``. Kinetic damping (restarting from rest at every energy
+    peak, Barnes) stalled instead: once float32 round-off or a start off the equilibrium's shape excite fast
+    modes it restarts every few iterations and the slow mode never moves (a pre-bent beam stayed 22 % away from
+    the sag it reached from straight, measured)."""
+    k = rx[RX_ITER] + 1.0
+    rx[RX_ITER] = k
+    ke = rx[RX_KE]
+    flag[0] = 0
+    if rx[RX_PHASE] == 0.0 and ke < rx[RX_KE_PREV]:
+        flag[0] = 1
+        rx[RX_DAMP] = wp.min(3.14159265 / k, 0.5)
+        rx[RX_PHASE] = 1.0
+        rx[RX_ITER] = 0.0
+    rx[RX_KE_PREV] = ke
+    rx[RX_KE] = 0.0
+
+
+@wp.kernel
+def relax_move(y_buf: wp.array2d[wp.vec3], free: wp.array[wp.int32], flag: wp.array[wp.int32],
+               vel: wp.array[wp.vec3], comp: wp.array[wp.vec3], start: wp.array[wp.vec3]):
+    """``y += v`` summed with Kahan compensation (``comp``): near the equilibrium a slender body's last creep is
+    made of moves below the float32 resolution of its positions, which plain sums drop (a 2-across beam then
+    stalled 0.8 % short of its sag, measured). At the end of the probe (``flag``): every particle to ``start``
+    (the state to relax), at rest."""
+    i = wp.tid()
+    if flag[0] != 0:
+        y_buf[0, i] = start[i]
+        vel[i] = wp.vec3(0.0)
+        comp[i] = wp.vec3(0.0)
+        return
+    if free[i] == 0:
+        return
+    y = y_buf[0, i]
+    d = vel[i] + comp[i]
+    yn = y + d
+    comp[i] = d - (yn - y)
+    y_buf[0, i] = yn
+
+
+@wp.kernel
+def relax_motion(y_buf: wp.array2d[wp.vec3], free: wp.array[wp.int32], snapshot: wp.array[wp.vec3],
+                 rx: wp.array[float]):
+    """``rx[RX_MOTION] = max_i |y_i - snapshot_i|`` [m] (the caller zeroes it), then ``snapshot = y``."""
+    i = wp.tid()
+    if free[i] == 0:
+        return
+    wp.atomic_max(rx, RX_MOTION, wp.length(y_buf[0, i] - snapshot[i]))
+    snapshot[i] = y_buf[0, i]
+
+
 # ----------------------------------------------------------------------------- adaptive substeps
 # timer: 0 remaining frame time, 1 substep h, 2 frame dt, 3 substeps taken
 

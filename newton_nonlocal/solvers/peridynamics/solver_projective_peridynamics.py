@@ -1325,6 +1325,143 @@ class SolverProjectivePeridynamics(SolverBase, CouplerHooks):
         out = self._evaluate(state.particle_q, self._last_h or 1.0)
         return float(out[1])
 
+    def relax_static(self, state, *, iterations: int = 200_000, tolerance: float = 1.0e-4,
+                     check_every: int = 1000, callback=None) -> dict:
+        """Move ``state`` to the static equilibrium of its elastic bodies under gravity and ``state.particle_f``
+        [N], by dynamic relaxation (Jacobi mass scaling: each particle's fictitious mass is its own bond stiffness
+        ``sum_j K_ij``, so that a unit step is stable), viscously damped at the rate that is critical for the slowest
+        mode the load excites, which a probe measures first (the quarter period to the first kinetic-energy
+        peak under the load alone; :func:`kernels.relax_decide`).
+
+        The force balance is the solver's own: the global step's right-hand side of eq. 116 at the targets of a
+        local step, without inertia and damping; its fixed point is the state a converged :meth:`step` keeps at
+        rest. Meant for quasi-static set-ups (a beam's sag, a pre-loaded body) and for validating the discrete
+        model against static closed forms (card 10: ``benchmarks/pd_cantilever.py --relax``), where the
+        local/global iteration converges too slowly (docs/peridynamics.md: 300 exact-CG iterations reach a few
+        per cent of a slender beam's sag). The iterations cost one local step and one bond pass each; their
+        number grows like ``L^2 / (t dx)`` for a beam of length L and thickness t (docs/peridynamics.md).
+        Host reads happen every ``check_every`` iterations only; the iterations in between are captured in a CUDA
+        graph on a GPU. Positions are summed with Kahan compensation (the last creep of a slender body is made of
+        moves below the float32 resolution of its positions); the float32 round-off of the bond forces still
+        leaves an uncertainty of the equilibrium (measured on card 10 in docs/peridynamics.md).
+
+        Args:
+            state: positions are read and overwritten; velocities of the relaxed particles are set to 0.
+                Kinematic (mass 0) and attached particles stay where they are.
+            iterations: cap on relaxation iterations.
+            tolerance: stop when no particle moved more than ``tolerance`` spacings over the last
+                ``check_every`` iterations.
+            check_every: iterations between two convergence checks.
+            callback: called after every check as ``callback(iterations_done, motion, positions)`` (motion in
+                spacings over the window, ``positions`` the current ``(n,)`` ``wp.vec3`` iterate, read-only), e.g.
+                for progress output.
+
+        Returns:
+            ``{"iterations", "damping" (viscous damping per iteration of the second phase), "motion" (largest
+            displacement over the last check window, in spacings), "converged"}``.
+
+        Raises:
+            ValueError: a material with ``deviatoric_fraction > 0`` (its bond targets are not the gradient of
+                an energy: the relaxation pumps energy and diverges, measured on the card-10 beam), plasticity,
+                viscoelastic or granular materials, particles that collide with shapes (contact is not part of
+                the relaxation), or invalid arguments.
+        """
+        name = "SolverProjectivePeridynamics.relax_static"
+        if not (isinstance(iterations, int) and iterations >= 1):
+            raise ValueError(f"{name}: iterations = {iterations!r} must be an integer >= 1")
+        if not (isinstance(check_every, int) and check_every >= 1):
+            raise ValueError(f"{name}: check_every = {check_every!r} must be an integer >= 1")
+        if not (tolerance >= 0.0 and math.isfinite(tolerance)):
+            raise ValueError(f"{name}: tolerance = {tolerance!r} must be >= 0 spacings")
+        if self._plastic or self._granular:
+            raise ValueError(f"{name}: plastic, viscoelastic and granular materials are not supported (their "
+                             "reference state changes with the load); relax the elastic scene, or use step()")
+        pd = self._pd_mask
+        coef = self._coef.numpy()
+        ns = getattr(self.model, NAMESPACE)
+        material = ns.material.numpy()
+        dev_rows = sorted({int(m) for m in material[pd & (coef[:, 0] > 0.0)]})
+        if dev_rows:
+            raise ValueError(
+                f"{name}: material row(s) {dev_rows} have deviatoric_fraction > 0; the thesis' deviatoric target "
+                "Dir(F xi) is not the gradient of an energy, and the relaxation pumps energy into it (measured: the "
+                "card-10 beam diverges at 2/3). Use deviatoric_fraction = 0 for static checks, or step() with drag")
+        collide = self._collide.numpy()
+        if self._shapes.count > 0 and np.any(collide[pd] != 0):
+            raise ValueError(f"{name}: particles collide with {self._shapes.count} shape(s); contact is not part "
+                             "of the static relaxation yet (relax without the shapes, or use step() with drag)")
+        if not np.all(np.isfinite(state.particle_q.numpy()[pd])):
+            raise ValueError(f"{name}: state.particle_q holds NaN or inf")
+        dev = self.device
+        n = self._n
+        inv_mass = self.model.particle_inv_mass.numpy()
+        free_np = pd & self._active.numpy().astype(bool) & (inv_mass > 0.0)
+        if self._has_attach:
+            free_np &= self._attach_body.numpy() < 0
+        free = wp.array(free_np.astype(np.int32), dtype=wp.int32, device=dev)
+        e = self.pipeline.get("elasticity")
+        e.scal.zero_()
+        wp.copy(e.y_buf[0], self.rest_q)  # the probe runs from the rest configuration (kernels.relax_decide)
+        wp.copy(self._x_n, state.particle_q)
+        self._timer[1:2].fill_(1.0)
+        vel = wp.zeros(n, dtype=wp.vec3, device=dev)
+        comp = wp.zeros(n, dtype=wp.vec3, device=dev)
+        start = wp.clone(state.particle_q)
+        snap = wp.clone(state.particle_q)
+        offset = wp.zeros(n, dtype=wp.vec3, device=dev)
+        rx = wp.zeros(6, dtype=float, device=dev)
+        flag = wp.zeros(1, dtype=wp.int32, device=dev)
+        f_ext = state.particle_f if state.particle_f is not None else wp.zeros(n, dtype=wp.vec3, device=dev)
+        bonds = [e.y_buf, self._bond_start, self._bond_j, self._bond_xi, self._vol, self._coef, self._damp, e.F, e.G,
+                 self._fp, self._plastic]
+        e.local()
+        wp.launch(kernels.relax_offset, dim=n, inputs=[*bonds, free, offset], device=dev)
+
+        def one():
+            e.local()
+            wp.launch(kernels.relax_velocity, dim=n,
+                      inputs=[*bonds, self.model.particle_mass, free, self._world, self.model.gravity, f_ext, offset,
+                              vel, rx], device=dev)
+            wp.launch(kernels.relax_decide, dim=1, inputs=[rx, flag], device=dev)
+            wp.launch(kernels.relax_move, dim=n, inputs=[e.y_buf, free, flag, vel, comp, start], device=dev)
+
+        def block(k):
+            for _ in range(k):
+                one()
+
+        graph = None
+        chunk = min(check_every, iterations)
+        if wp.get_device(dev).is_cuda:
+            with wp.ScopedCapture(device=dev) as cap:
+                block(chunk)
+            graph = cap.graph
+        done, motion, converged = 0, float("inf"), False
+        scale = float(self.spacing_min)
+        while done < iterations:
+            k = min(chunk, iterations - done)
+            if graph is not None and k == chunk:
+                wp.capture_launch(graph)
+            else:
+                block(k)
+            done += k
+            rx[kernels.RX_MOTION : kernels.RX_MOTION + 1].fill_(0.0)
+            wp.launch(kernels.relax_motion, dim=n, inputs=[e.y_buf, free, snap, rx], device=dev)
+            vals = rx.numpy()
+            motion = float(vals[kernels.RX_MOTION]) / scale
+            if not math.isfinite(motion):
+                raise ValueError(f"{name}: the relaxation produced NaN after {done} iterations")
+            if callback is not None:
+                callback(done, motion, e.y_buf[0])
+            if vals[kernels.RX_PHASE] > 0.0 and motion <= tolerance:
+                converged = True
+                break
+        wp.copy(state.particle_q, e.y_buf[0])
+        qd = state.particle_qd.numpy()
+        qd[free_np] = 0.0
+        state.particle_qd.assign(qd)
+        damp = float(rx.numpy()[kernels.RX_DAMP])
+        return {"iterations": done, "damping": damp, "motion": motion, "converged": converged}
+
     def memory_bytes(self) -> dict:
         """Device bytes held by this solver and its effects, and per peridynamic particle."""
         out = solver_memory(self, self.pipeline, self.model, self.particle_count)
