@@ -10,7 +10,8 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
    and a one-step hydrostatic check;
 2. ``pd_convergence.py --docs``: SolverProjectivePeridynamics global solvers and accuracy knobs on a beam;
 3. ``pd_cantilever.py``: card 10, first bending frequency for three deviatoric fractions
-   (``docs/data/pd_cantilever_frequency.csv``; the static sag, ~30 min more, is ``pd_cantilever.py --static --docs``);
+   (``docs/data/pd_cantilever_frequency.csv``) and the discrete model's static sag by ``relax_static``
+   (``--relax --cells 2 4``, ``docs/data/pd_cantilever_relax.csv``);
 4. ``effect_cost.py``: what each optional SolverNonlocalSPH effect costs and whether the costs add up;
 4b. ``pd_plastic_cost.py``: the Drucker-Prager column's collapse against iterations, substeps and spacing;
     ``pd_critical_height.py``: which Drucker-Prager columns and card-16 cuts stand, at two solver settings
@@ -89,6 +90,10 @@ def run_studies(out: Path) -> list[str]:
     w = _run("pd_cantilever.py", [], out)
     shutil.copy(out / "pd_cantilever.csv", DATA / "pd_cantilever_frequency.csv")
     log.append(f"pd_cantilever.py (frequency): {w:.0f} s")
+    # the discrete model's static sag by relax_static (~10 min; the table in docs/peridynamics.md)
+    w = _run("pd_cantilever.py", ["--relax", "--cells", "2", "4"], out)
+    shutil.copy(out / "pd_cantilever_relax.csv", DATA / "pd_cantilever_relax.csv")
+    log.append(f"pd_cantilever.py --relax: {w:.0f} s")
     w = _run("effect_cost.py", [], out)
     shutil.copy(out / "effect_cost.csv", DATA / "effect_cost.csv")
     shutil.copy(out / "effect_cost.png", IMG / "effect_cost.png")

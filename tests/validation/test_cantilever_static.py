@@ -5,7 +5,8 @@ equilibrium of the discrete model, which the local/global iteration of ``step`` 
 beam to be checked in CI (docs/peridynamics.md).
 
 Beam: ``scenes.cantilever`` (L = 0.2 m, 0.01 m square section, 3 clamped layers), 2 particles across (172
-particles), ``deviatoric_fraction = 0`` (the relaxation needs an energy; see ``relax_static``)."""
+particles; 4 in the large-deflection check), ``deviatoric_fraction = 0`` (the relaxation needs an energy; see
+``relax_static``)."""
 
 import numpy as np
 import pytest
@@ -91,6 +92,21 @@ def test_card10_small_deflection_within_the_band(relaxed):
     c, m, s, st, _ = relaxed
     v, _ = _tip(c, st.particle_q.numpy())
     assert abs(v / elastica_reference("self_weight")[1.0][0] - 1.0) < 0.03
+
+
+@pytest.mark.slow
+def test_card10_large_deflection_within_the_band():
+    """Card 10, b = 10 (large deflection), 4 particles across (1,328 particles): v/L within 5 % and u/L within
+    10 % of the inextensible elastica (0.70020, 0.34365). Measured 2026-12-25: v/L 0.72517 (+3.6 %), u/L 0.37335
+    (+8.6 %); at 2 across +4.5 % / +10.1 % (``benchmarks/pd_cantilever.py --relax``). ~3 min on a 2-core CPU."""
+    c, m, s = _beam(b=10.0, cells=4)
+    st = m.state()
+    info = s.relax_static(st)
+    assert info["converged"], info
+    v, u = _tip(c, st.particle_q.numpy())
+    ref_v, ref_u, _ = elastica_reference("self_weight")[10.0]
+    assert abs(v / ref_v - 1.0) < 0.05, v
+    assert abs(u / ref_u - 1.0) < 0.10, u
 
 
 def test_relax_static_rejects_what_it_cannot_relax():
