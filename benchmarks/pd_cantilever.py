@@ -11,6 +11,7 @@ Beam: ``scenes.cantilever`` (L = 0.2 m, 0.01 m square section, 40 x 4 x 4 partic
 - ``relax`` (``--relax``): the discrete model's static equilibrium under self weight by
   ``SolverProjectivePeridynamics.relax_static`` (deviatoric_fraction 0), for each ``--bs`` and ``--cells``: v/L and
   u/L against the elastica. This is the reference for the static sag; the dynamic relaxation below stalls.
+  ``--as`` adds card 10's tip-load cases (a dead force ``a E I / L^2`` on the last cross-section, no gravity).
 - ``static`` (``--static``): self weight, dynamic relaxation at the acoustic CFL with the same solver as the
   frequency runs (``cg``, ``--iterations``; they give the right dynamics, truncated Jacobi sweeps do not, see
   docs/peridynamics.md) and critical drag for the first mode (``Config.drag = 2 omega1``) for ``--periods``
@@ -19,7 +20,7 @@ Beam: ``scenes.cantilever`` (L = 0.2 m, 0.01 m square section, 40 x 4 x 4 partic
 
     python3 benchmarks/pd_cantilever.py                 # frequencies for beta 0, 1/3, 2/3 (~15 min here)
     python3 benchmarks/pd_cantilever.py --static        # + static sag for the same betas (~10 min each)
-    python3 benchmarks/pd_cantilever.py --relax --cells 2 4 --docs   # the static equilibrium (relax_static)
+    python3 benchmarks/pd_cantilever.py --relax --cells 2 4 --as 1 5 --docs   # static equilibria (relax_static)
 
 On CUDA each pair of steps is captured once in a CUDA graph and replayed; the tip is recorded on the device every
 step and read every 512 steps (``ms_per_step`` then measures the solver, not host round trips).
@@ -160,20 +161,22 @@ def static(b: float, beta: float, periods: float, iterations: int, cells: int = 
             "wall_s": wall, "ms_per_step": 1000.0 * wall / max(run.steps, 1), "graph": run.graph is not None}
 
 
-def relax(b: float, cells: int, device: str = "cpu") -> dict:
-    """The discrete model's static equilibrium (``relax_static``, deviatoric_fraction 0) under self weight."""
-    c = cantilever(b=b, deviatoric_fraction=0.0, cells_across=cells)
+def relax(b: float, cells: int, device: str = "cpu", a: float | None = None, iterations: int = 200000) -> dict:
+    """The discrete model's static equilibrium (``relax_static``, deviatoric_fraction 0) under self weight ``b``, or
+    with ``a`` under a dead tip load ``a = P L^2 / EI`` (no gravity; the modulus of the b = 1 beam)."""
+    c = cantilever(b=1.0 if a is not None else b, deviatoric_fraction=0.0, cells_across=cells, tip_load=a)
     m = c.builder.finalize(device)
     s = nn.SolverProjectivePeridynamics(m)
     st = m.state()
+    c.apply_tip_load(st)
     t0 = time.perf_counter()
-    info = s.relax_static(st)
+    info = s.relax_static(st, iterations=iterations)
     wall = time.perf_counter() - t0
-    q = st.particle_q.numpy()
-    v = float(-(q[c.tip, 2].mean() - 0.5 * c.t) / c.L)
-    u = float((c.x_tip0 - q[c.tip, 0].mean()) / c.L)
-    ref = elastica_reference("self_weight")[b]
-    return {"case": "relax", "b": b, "cells_across": cells, "particles": m.particle_count, "steps": info["iterations"],
+    v, u = c.tip_deflection(st.particle_q.numpy())
+    ref = elastica_reference("self_weight")[b] if a is None else elastica_reference("tip")[a]
+    return {"case": "relax" if a is None else "relax_tip", "load": "self_weight" if a is None else "tip",
+            "b": b if a is None else a, "cells_across": cells, "particles": m.particle_count,
+            "steps": info["iterations"],
             "deviatoric_fraction": 0.0, "v_over_L": v, "elastica": ref[0], "u_over_L": u, "elastica_u": ref[1],
             "err_v": v / ref[0] - 1.0, "err_u": u / ref[1] - 1.0, "converged": info["converged"], "wall_s": wall,
             "ms_per_step": 1000.0 * wall / max(info["iterations"], 1)}
@@ -189,6 +192,9 @@ def main():
     ap.add_argument("--relax", action="store_true",
                     help="only the static equilibrium by relax_static (deviatoric_fraction 0) for --cells and --bs")
     ap.add_argument("--bs", type=float, nargs="+", default=[1.0, 10.0], help="--relax: loads b = q L^3 / EI")
+    ap.add_argument("--max-iterations", type=int, default=200000, help="--relax: relax_static's iteration cap")
+    ap.add_argument("--as", dest="tip_loads", type=float, nargs="*", default=[],
+                    help="--relax: also tip loads a = P L^2 / EI (card 10's tip table, e.g. 1 5)")
     ap.add_argument("--static-only", action="store_true", help="the static sag without the frequency runs")
     ap.add_argument("--periods", type=float, default=2.5)
     ap.add_argument("--out", default="out/benchmarks")
@@ -209,18 +215,19 @@ def main():
         write_csv(out / f"{a.name}.csv", rows, cols)
 
     if a.relax:
-        rcols = ["case", "b", "cells_across", "particles", "steps", "v_over_L", "elastica", "err_v", "u_over_L",
+        rcols = ["case", "load", "b", "cells_across", "particles", "steps", "v_over_L", "elastica", "err_v", "u_over_L",
                  "elastica_u", "err_u", "converged", "wall_s", "ms_per_step"]
-        for b in a.bs:
+        loads = [(b, None) for b in a.bs] + [(None, ta) for ta in a.tip_loads]
+        for b, ta in loads:
             for cells in a.cells:
-                r = relax(b, cells, a.device)
-                print(f"relax b={b:g} cells={cells}: v/L = {r['v_over_L']:.5f} ({100 * r['err_v']:+.2f} %), u/L = "
+                r = relax(b, cells, a.device, a=ta, iterations=a.max_iterations)
+                print(f"relax {r['load']} {'b' if ta is None else 'a'}={r['b']:g} cells={cells}: v/L = {r['v_over_L']:.5f} ({100 * r['err_v']:+.2f} %), u/L = "
                       f"{r['u_over_L']:.5f} ({100 * r['err_u']:+.1f} %), {r['steps']} iterations "
                       f"({r['wall_s']:.0f} s)", flush=True)
                 rows.append(r)
                 write_json(out / f"{a.name}_relax.json", {"machine": machine_info(), "device": a.device, "rows": rows})
                 write_csv(out / f"{a.name}_relax.csv", rows, rcols)
-        print_table(rows, [("b", "b", "g"), ("cells_across", "cells", "d"), ("v_over_L", "v/L", ".5f"),
+        print_table(rows, [("load", "load", "s"), ("b", "b or a", "g"), ("cells_across", "cells", "d"), ("v_over_L", "v/L", ".5f"),
                            ("err_v", "err v", "+.4f"), ("u_over_L", "u/L", ".5f"), ("err_u", "err u", "+.3f"),
                            ("steps", "iterations", "d"), ("wall_s", "wall s", ".0f")])
         if a.docs:

@@ -11,7 +11,7 @@ Steps (each writes CSV/JSON/PNG; the ones the docs quote are copied into ``docs/
 2. ``pd_convergence.py --docs``: SolverProjectivePeridynamics global solvers and accuracy knobs on a beam;
 3. ``pd_cantilever.py``: card 10, first bending frequency for three deviatoric fractions
    (``docs/data/pd_cantilever_frequency.csv``) and the discrete model's static sag by ``relax_static``
-   (``--relax --cells 2 4``, ``docs/data/pd_cantilever_relax.csv``);
+   (``--relax --cells 2 4 --as 1 5``: self weight and tip load, ``docs/data/pd_cantilever_relax.csv``);
 4. ``effect_cost.py``: what each optional SolverNonlocalSPH effect costs and whether the costs add up;
 4b. ``pd_plastic_cost.py``: the Drucker-Prager column's collapse against iterations, substeps and spacing;
     ``pd_critical_height.py``: which Drucker-Prager columns and card-16 cuts stand, at two solver settings
@@ -91,7 +91,7 @@ def run_studies(out: Path) -> list[str]:
     shutil.copy(out / "pd_cantilever.csv", DATA / "pd_cantilever_frequency.csv")
     log.append(f"pd_cantilever.py (frequency): {w:.0f} s")
     # the discrete model's static sag by relax_static (~10 min; the table in docs/peridynamics.md)
-    w = _run("pd_cantilever.py", ["--relax", "--cells", "2", "4"], out)
+    w = _run("pd_cantilever.py", ["--relax", "--cells", "2", "4", "--as", "1", "5"], out)
     shutil.copy(out / "pd_cantilever_relax.csv", DATA / "pd_cantilever_relax.csv")
     log.append(f"pd_cantilever.py --relax: {w:.0f} s")
     w = _run("effect_cost.py", [], out)

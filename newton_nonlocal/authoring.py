@@ -20,6 +20,8 @@ from .materials import FluidMaterial, GranularMaterial, ViscoelasticMaterial
 from .solvers.peridynamics.solver_projective_peridynamics import SolverProjectivePeridynamics
 from .solvers.sph.solver_nonlocal_sph import NAMESPACE, SolverNonlocalSPH
 
+wp.set_module_options({"enable_backward": False})  # no adjoints: nothing differentiates through the package (compiles 2.6-5x faster, docs/performance.md)
+
 __all__ = [
     "add_cloth_grid",
     "add_bonds",

@@ -909,7 +909,9 @@ class Cantilever:
     Attributes:
         builder: the Newton builder (call ``finalize``).
         E [Pa], I [m^4], A [m^2], q [N/m] (self weight), L, t [m], spacing [m], omega1 [rad/s] (Euler-Bernoulli
-        first bending mode), tip (indices of the particles of the last cross-section), clamp (pinned particles).
+        first bending mode), tip (indices of the particles of the last cross-section), clamp (pinned particles),
+        b (the self-weight parameter that set E), a (``P x_tip0^2 / EI`` of a tip-loaded beam, else None), tip_force
+        [N], span [m] (what :meth:`tip_deflection` divides by: ``L``, or ``x_tip0`` under a tip load).
     """
 
     def __init__(self, **kw):
@@ -928,22 +930,41 @@ class Cantilever:
         return v
 
     def tip_deflection(self, q: np.ndarray) -> tuple[float, float]:
-        """(v/L, u/L): downward deflection and shortening of the tip cross-section's centre from positions ``q``."""
+        """(v/L, u/L): downward deflection and shortening of the tip cross-section's centre from positions ``q``,
+        over the span (``L`` under self weight; the loaded length ``x_tip0`` under a tip load)."""
         x = q[self.tip]
-        return (float(-(x[:, 2].mean() - 0.5 * self.t) / self.L),
-                float((self.x_tip0 - x[:, 0].mean()) / self.L))
+        return (float(-(x[:, 2].mean() - 0.5 * self.t) / self.span),
+                float((self.x_tip0 - x[:, 0].mean()) / self.span))
+
+    def apply_tip_load(self, state) -> None:
+        """Write the tip load (``tip_force`` [N] along -z, a dead load shared evenly by the particles of the last
+        cross-section) into ``state.particle_f``; a no-op for a self-weight beam (``tip_force = 0``)."""
+        f = np.zeros((state.particle_count, 3), dtype=np.float32)
+        f[self.tip, 2] = -self.tip_force / len(self.tip)
+        state.particle_f.assign(f)
 
 
 def cantilever(*, b: float = 1.0, cells_across: int = 4, length: float = 0.2, thickness: float = 0.01,
                density: float = 1000.0, poisson_ratio: float = 0.25, clamp_layers: int = 3, gravity: bool = True,
-               damping: float = 0.0, deviatoric_fraction: float = 2.0 / 3.0) -> Cantilever:
+               damping: float = 0.0, deviatoric_fraction: float = 2.0 / 3.0, tip_load: float | None = None
+               ) -> Cantilever:
     """Card 10: a beam of length ``length`` and square section ``thickness`` along +x from a clamp at x = 0 (the
     ``clamp_layers`` cross-sections at x < 0 are pinned), loaded by its own weight, with the modulus chosen so
-    that ``b = q L^3 / (E I)`` (b = 1: linear regime, b = 10: large deflection)."""
+    that ``b = q L^3 / (E I)`` (b = 1: linear regime, b = 10: large deflection).
+
+    With ``tip_load = a`` the beam is loaded instead by a dead tip force ``P = a E I / x_tip0^2`` [N] (card 10's
+    tip-load table, ``a = P L^2 / EI`` with the loaded length ``x_tip0 = L - dx / 2`` of the last cross-section,
+    which carries the force; a = 1 is about linear, a = 5 large), without gravity; ``b`` then only sets the
+    modulus. Write the force with :meth:`Cantilever.apply_tip_load` (``state.particle_f``, which
+    ``relax_static`` and ``step`` read as an external load)."""
     L, t = float(length), float(thickness)
     I, A = t**4 / 12.0, t * t
     q = density * 9.81 * A
     E = q * L**3 / (b * I)
+    if tip_load is not None:
+        if not (math.isfinite(tip_load) and tip_load > 0.0):
+            raise ValueError(f"cantilever: tip_load a = P L^2 / EI must be a positive number, got {tip_load!r}")
+        gravity = False
     dx = t / cells_across
     mat = ElasticMaterial(youngs_modulus=E, poisson_ratio=poisson_ratio, density=density, damping=damping,
                           deviatoric_fraction=deviatoric_fraction, name=f"cantilever b={b:g}")
@@ -953,9 +974,15 @@ def cantilever(*, b: float = 1.0, cells_across: int = 4, length: float = 0.2, th
     clamp = [i for i in r if q0[i, 0] < 0.0]
     pin_particles(bld, clamp)
     tip = np.array([i for i in r if q0[i, 0] > L - dx], dtype=np.int64)
+    x_tip0 = float(q0[tip, 0].mean())
+    # A tip load acts on the last cross-section, at x_tip0 = L - dx / 2: the beam it bends is x_tip0 long (the half
+    # cell beyond carries no load), so a = P x_tip0^2 / EI and the deflections are over x_tip0 (with L instead, the
+    # lever arm would be short by dx / 2, v by 3 dx / 2L: -3.75 % at 2 across).
+    tip_force = 0.0 if tip_load is None else float(tip_load) * E * I / x_tip0**2
     omega1 = 1.8751**2 * math.sqrt(E * I / (density * A * L**4))
     return Cantilever(builder=bld, E=E, I=I, A=A, q=q, L=L, t=t, spacing=dx, omega1=omega1, tip=tip, clamp=clamp,
-                      x_tip0=float(q0[tip, 0].mean()), material=mat, b=b)
+                      x_tip0=x_tip0, material=mat, b=b, a=tip_load, tip_force=tip_force,
+                      span=L if tip_load is None else x_tip0)
 
 
 def elastica_reference(load: str = "self_weight") -> dict[float, tuple[float, float, float]]:

@@ -24,6 +24,8 @@ from newton.geometry import sdf_box, sdf_capsule, sdf_cone, sdf_cylinder, sdf_pl
 
 from .kernels import pair_weight_np
 
+wp.set_module_options({"enable_backward": False})  # no adjoints: nothing differentiates through the package (compiles 2.6-5x faster, docs/performance.md)
+
 __all__ = [
     "TABLE_SIZE",
     "ShapeSet",

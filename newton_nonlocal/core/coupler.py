@@ -33,6 +33,8 @@ from newton.solvers.experimental.coupled import CouplingInterface
 
 from .effects import owned_arrays
 
+wp.set_module_options({"enable_backward": False})  # no adjoints: nothing differentiates through the package (compiles 2.6-5x faster, docs/performance.md)
+
 __all__ = ["CouplerHooks", "entry_hint"]
 
 

@@ -11,6 +11,8 @@ import math
 import numpy as np
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})  # no adjoints: nothing differentiates through the package (compiles 2.6-5x faster, docs/performance.md)
+
 __all__ = ["cubic_kernel", "cubic_kernel_derivative", "pair_weight", "pair_weight_np"]
 
 

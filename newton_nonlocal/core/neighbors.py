@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})  # no adjoints: nothing differentiates through the package (compiles 2.6-5x faster, docs/performance.md)
+
 __all__ = ["CellGrid", "NeighborList", "Periodic", "build_neighbor_list", "cell_bucket", "cell_of", "min_image",
            "open_cells", "periodic_cells", "wrap_position"]
 

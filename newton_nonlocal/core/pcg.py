@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})  # no adjoints: nothing differentiates through the package (compiles 2.6-5x faster, docs/performance.md)
+
 __all__ = ["PCG", "world_groups"]
 
 # scalars of group g at scal[g * 8 + q]: 0 rz, 1 pAp, 2 rr (new), 3 rz (new), 4 beta, 5 iterations, 6 atol^2,

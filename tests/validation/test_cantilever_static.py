@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Card 10 (cantilever under self weight; Bisshopp & Drucker 1945, Mattiasson 1981; table copied into
+"""Card 10 (cantilever under self weight and under a tip load; Bisshopp & Drucker 1945, Mattiasson 1981; table copied into
 ``newton_nonlocal/data/cantilever_elastica.csv``) through ``SolverProjectivePeridynamics.relax_static``: the static
 equilibrium of the discrete model, which the local/global iteration of ``step`` reaches too slowly on a slender
 beam to be checked in CI (docs/peridynamics.md).
@@ -25,7 +25,7 @@ def _beam(b=1.0, cells=2, **kw):
 
 def _tip(c, q):
     """Tip deflection v/L and shortening u/L of the mean tip cross-section."""
-    return -(q[c.tip, 2].mean() - 0.5 * c.t) / c.L, (c.x_tip0 - q[c.tip, 0].mean()) / c.L
+    return c.tip_deflection(q)
 
 
 def _bend(c, st, scale):
@@ -94,17 +94,38 @@ def test_card10_small_deflection_within_the_band(relaxed):
     assert abs(v / elastica_reference("self_weight")[1.0][0] - 1.0) < 0.03
 
 
-@pytest.mark.slow
+@pytest.mark.benchmark
 def test_card10_large_deflection_within_the_band():
     """Card 10, b = 10 (large deflection), 4 particles across (1,328 particles): v/L within 5 % and u/L within
     10 % of the inextensible elastica (0.70020, 0.34365). Measured 2026-12-25: v/L 0.72517 (+3.6 %), u/L 0.37335
-    (+8.6 %); at 2 across +4.5 % / +10.1 % (``benchmarks/pd_cantilever.py --relax``). ~3 min on a 2-core CPU."""
+    (+8.6 %); at 2 across +4.5 % / +10.1 % (``benchmarks/pd_cantilever.py --relax``). ~2-3 min on a 2-core CPU:
+    a benchmark since 2026-12-25 (CI time); CI checks the band on the tip-loaded beam below."""
     c, m, s = _beam(b=10.0, cells=4)
     st = m.state()
     info = s.relax_static(st)
     assert info["converged"], info
     v, u = _tip(c, st.particle_q.numpy())
     ref_v, ref_u, _ = elastica_reference("self_weight")[10.0]
+    assert abs(v / ref_v - 1.0) < 0.05, v
+    assert abs(u / ref_u - 1.0) < 0.10, u
+
+
+def test_card10_tip_load_large_deflection_within_the_band():
+    """Card 10, tip load a = P L^2 / EI = 5 (large deflection), 2 particles across, no gravity: v/L within 5 % and
+    u/L within 10 % of the inextensible elastica (0.71379, 0.38763). The force acts on the last cross-section, so L
+    is its distance from the clamp (``scenes.cantilever``). Measured 2026-12-25: v/L 0.74569 (+4.5 %), u/L 0.41873
+    (+8.0 %) after 17,000 iterations; a = 1: +9.4 % / +17.6 %, the bending deficit of the self-weight beam
+    (``benchmarks/pd_cantilever.py --relax --as 1 5``). A dead load: the force keeps its direction."""
+    c = cantilever(b=1.0, cells_across=2, deviatoric_fraction=0.0, tip_load=5.0)
+    m = c.builder.finalize("cpu")
+    s = nn.SolverProjectivePeridynamics(m)
+    st = m.state()
+    c.apply_tip_load(st)
+    assert np.isclose(-st.particle_f.numpy()[:, 2].sum(), 5.0 * c.E * c.I / c.x_tip0**2, rtol=1e-5)
+    info = s.relax_static(st)
+    assert info["converged"], info
+    v, u = _tip(c, st.particle_q.numpy())
+    ref_v, ref_u, _ = elastica_reference("tip")[5.0]
     assert abs(v / ref_v - 1.0) < 0.05, v
     assert abs(u / ref_u - 1.0) < 0.10, u
 

@@ -104,11 +104,13 @@ def _sand_dp_column(**cfg):
     return float(s0.particle_q.numpy()[:, 2].max()) / h0
 
 
+@pytest.mark.benchmark
 def test_cohesionless_column_does_not_stand():
     """Sand without cohesion cannot hold a vertical face: the column must slump well below its height within 1 s.
     Measured 2026-12-15 with ``cg`` x 40, 2 substeps: 0.514 H0 (0.513 on 2026-12-24) (Jacobi-Chebyshev 80 x 4: 0.525;
     ``benchmarks/pd_critical_height.py``). Until the rest-state bias of F was removed (``kernels.shape_inverse``) it
-    stood at 0.90-0.91 H0: the bias was a confining pressure."""
+    stood at 0.90-0.91 H0: the bias was a confining pressure. A benchmark since 2026-12-25 (~2 min on the CPU): CI
+    runs the same column at the default iterations (next test)."""
     assert _sand_dp_column(solver="cg", iterations=40, substeps=2) < 0.8
 
 

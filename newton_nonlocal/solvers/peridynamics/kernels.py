@@ -29,6 +29,8 @@ import warp as wp
 from ...core.boundary import ShapeSet, shape_query, shape_slot, shape_span, sweep_shape
 from ...core.neighbors import cell_bucket, cell_of
 
+wp.set_module_options({"enable_backward": False})  # no adjoints: nothing differentiates through the package (compiles 2.6-5x faster, docs/performance.md)
+
 # stats slots
 ST_NAN, ST_INVERTED, ST_ITER, ST_CONTACTS, ST_UPDATE, ST_SUBSTEPS, ST_PLASTIC, ST_BROKEN = 0, 1, 2, 3, 4, 5, 6, 7
 # iteration scalars: 0 iteration k, 1 omega, 2 max update of the last iteration [m]

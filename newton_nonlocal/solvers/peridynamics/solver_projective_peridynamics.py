@@ -23,6 +23,8 @@ from ...core.pcg import PCG, world_groups
 from . import kernels
 from .calibration import KIND_ROD, KIND_SHELL, KIND_SOLID, calibrate, prototype_offsets
 
+wp.set_module_options({"enable_backward": False})  # no adjoints: nothing differentiates through the package (compiles 2.6-5x faster, docs/performance.md)
+
 __all__ = ["PARTICLE_MATERIALS", "SolverProjectivePeridynamics"]
 
 NAMESPACE = "pd"

@@ -30,6 +30,8 @@ from ...core.boundary import ShapeSet, add_wrench, advance_pose, scalar_table_lo
 from ...core.neighbors import min_image, wrap_position
 from ...core.kernels import cubic_kernel, cubic_kernel_derivative, pair_weight, speed_max  # noqa: F401 (speed_max: used by the solver)
 
+wp.set_module_options({"enable_backward": False})  # no adjoints: nothing differentiates through the package (compiles 2.6-5x faster, docs/performance.md)
+
 
 AIR_DIRICHLET = wp.constant(4.0)
 """Air pairs are ghosts with the mirrored pressure p_air = -p_i and the pair coefficient of a fluid pair

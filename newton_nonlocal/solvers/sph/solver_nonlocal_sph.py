@@ -20,6 +20,8 @@ from ...core.neighbors import NeighborList, periodic_cells
 from ...core.pcg import PCG, world_groups
 from . import kernels
 
+wp.set_module_options({"enable_backward": False})  # no adjoints: nothing differentiates through the package (compiles 2.6-5x faster, docs/performance.md)
+
 __all__ = ["SolverNonlocalSPH"]
 
 NAMESPACE = "sph"
