@@ -161,7 +161,8 @@ def static(b: float, beta: float, periods: float, iterations: int, cells: int = 
             "wall_s": wall, "ms_per_step": 1000.0 * wall / max(run.steps, 1), "graph": run.graph is not None}
 
 
-def relax(b: float, cells: int, device: str = "cpu", a: float | None = None, iterations: int = 200000) -> dict:
+def relax(b: float, cells: int, device: str = "cpu", a: float | None = None, iterations: int = 200000,
+          tolerance: float = 1.0e-4) -> dict:
     """The discrete model's static equilibrium (``relax_static``, deviatoric_fraction 0) under self weight ``b``, or
     with ``a`` under a dead tip load ``a = P L^2 / EI`` (no gravity; the modulus of the b = 1 beam)."""
     c = cantilever(b=1.0 if a is not None else b, deviatoric_fraction=0.0, cells_across=cells, tip_load=a)
@@ -170,13 +171,13 @@ def relax(b: float, cells: int, device: str = "cpu", a: float | None = None, ite
     st = m.state()
     c.apply_tip_load(st)
     t0 = time.perf_counter()
-    info = s.relax_static(st, iterations=iterations)
+    info = s.relax_static(st, iterations=iterations, tolerance=tolerance)
     wall = time.perf_counter() - t0
     v, u = c.tip_deflection(st.particle_q.numpy())
     ref = elastica_reference("self_weight")[b] if a is None else elastica_reference("tip")[a]
     return {"case": "relax" if a is None else "relax_tip", "load": "self_weight" if a is None else "tip",
             "b": b if a is None else a, "cells_across": cells, "particles": m.particle_count,
-            "steps": info["iterations"],
+            "steps": info["iterations"], "tolerance": tolerance,
             "deviatoric_fraction": 0.0, "v_over_L": v, "elastica": ref[0], "u_over_L": u, "elastica_u": ref[1],
             "err_v": v / ref[0] - 1.0, "err_u": u / ref[1] - 1.0, "converged": info["converged"], "wall_s": wall,
             "ms_per_step": 1000.0 * wall / max(info["iterations"], 1)}
@@ -193,6 +194,9 @@ def main():
                     help="only the static equilibrium by relax_static (deviatoric_fraction 0) for --cells and --bs")
     ap.add_argument("--bs", type=float, nargs="+", default=[1.0, 10.0], help="--relax: loads b = q L^3 / EI")
     ap.add_argument("--max-iterations", type=int, default=200000, help="--relax: relax_static's iteration cap")
+    ap.add_argument("--tolerances", type=float, nargs="*", default=[1e-2, 1e-3, 1e-5, 1e-6],
+                    help="--relax: relax_static tolerances [spacings per check] swept for the first --bs at the "
+                         "smallest --cells (the default 1e-4 is always run)")
     ap.add_argument("--as", dest="tip_loads", type=float, nargs="*", default=[],
                     help="--relax: also tip loads a = P L^2 / EI (card 10's tip table, e.g. 1 5)")
     ap.add_argument("--static-only", action="store_true", help="the static sag without the frequency runs")
@@ -215,19 +219,23 @@ def main():
         write_csv(out / f"{a.name}.csv", rows, cols)
 
     if a.relax:
-        rcols = ["case", "load", "b", "cells_across", "particles", "steps", "v_over_L", "elastica", "err_v", "u_over_L",
-                 "elastica_u", "err_u", "converged", "wall_s", "ms_per_step"]
-        loads = [(b, None) for b in a.bs] + [(None, ta) for ta in a.tip_loads]
-        for b, ta in loads:
-            for cells in a.cells:
-                r = relax(b, cells, a.device, a=ta, iterations=a.max_iterations)
-                print(f"relax {r['load']} {'b' if ta is None else 'a'}={r['b']:g} cells={cells}: v/L = {r['v_over_L']:.5f} ({100 * r['err_v']:+.2f} %), u/L = "
-                      f"{r['u_over_L']:.5f} ({100 * r['err_u']:+.1f} %), {r['steps']} iterations "
-                      f"({r['wall_s']:.0f} s)", flush=True)
-                rows.append(r)
-                write_json(out / f"{a.name}_relax.json", {"machine": machine_info(), "device": a.device, "rows": rows})
-                write_csv(out / f"{a.name}_relax.csv", rows, rcols)
-        print_table(rows, [("load", "load", "s"), ("b", "b or a", "g"), ("cells_across", "cells", "d"), ("v_over_L", "v/L", ".5f"),
+        rcols = ["case", "load", "b", "cells_across", "particles", "tolerance", "steps", "v_over_L", "elastica",
+                 "err_v", "u_over_L", "elastica_u", "err_u", "converged", "wall_s", "ms_per_step"]
+        runs = [(b, None, cells, 1.0e-4) for b in a.bs for cells in a.cells]
+        runs += [(None, ta, cells, 1.0e-4) for ta in a.tip_loads for cells in a.cells]
+        # the tolerance knob (accuracy against cost): the first load at the coarsest resolution
+        runs += [(a.bs[0], None, min(a.cells), tol) for tol in a.tolerances if tol != 1.0e-4]
+        for b, ta, cells, tol in runs:
+            r = relax(b, cells, a.device, a=ta, iterations=a.max_iterations, tolerance=tol)
+            print(f"relax {r['load']} {'b' if ta is None else 'a'}={r['b']:g} cells={cells} tol={tol:g}: "
+                  f"v/L = {r['v_over_L']:.5f} ({100 * r['err_v']:+.2f} %), u/L = "
+                  f"{r['u_over_L']:.5f} ({100 * r['err_u']:+.1f} %), {r['steps']} iterations "
+                  f"({r['wall_s']:.0f} s)", flush=True)
+            rows.append(r)
+            write_json(out / f"{a.name}_relax.json", {"machine": machine_info(), "device": a.device, "rows": rows})
+            write_csv(out / f"{a.name}_relax.csv", rows, rcols)
+        print_table(rows, [("load", "load", "s"), ("b", "b or a", "g"), ("cells_across", "cells", "d"),
+                           ("tolerance", "tolerance", "g"), ("v_over_L", "v/L", ".5f"),
                            ("err_v", "err v", "+.4f"), ("u_over_L", "u/L", ".5f"), ("err_u", "err u", "+.3f"),
                            ("steps", "iterations", "d"), ("wall_s", "wall s", ".0f")])
         if a.docs:

@@ -254,6 +254,34 @@ def compose(log: list[str]) -> Path:
         flags = pareto([(e, c) for _, e, c, _ in pd])
         for (name, e, c, _), p in sorted(zip(pd, flags), key=lambda t: t[0][2]):
             lines.append(f"| {name} | {e:.1f} % | {c:.3f} s | {'**P**' if p else ''} |")
+    if (DATA / "pd_cantilever_relax.csv").exists():
+        rows = [r for r in _rows(DATA / "pd_cantilever_relax.csv") if r.get("tolerance", "") not in ("",)]
+        if rows:
+            lines += ["", "## SolverProjectivePeridynamics: the cantilever's static sag (card 10, `relax_static`)", "",
+                      "Error: |tip deflection v/L / the inextensible elastica - 1| (card 10's table; Bisshopp & "
+                      "Drucker 1945) of the discrete model's static equilibrium, which `relax_static` computes "
+                      "(`benchmarks/pd_cantilever.py --relax`, deviatoric_fraction 0); the rest of the error after "
+                      "convergence is the model's skin effect (docs/peridynamics.md). Knobs: particles across the "
+                      "section and the relaxation's `tolerance` [spacings of motion per check]. Cost: wall time of "
+                      "the relaxation on the 2-core CPU (a static solve: no simulated time). **P** marks the Pareto "
+                      "front within each load. *Off converged*: v/L against the same beam's run at the tightest "
+                      "tolerance; a loose tolerance stops before the sag is complete, which on this too-soft model "
+                      "reads closer to the elastica (tolerance 0.01), so read the two error columns together.", "",
+                      "| load | setting | iterations | error v/L | off converged | error u/L | wall | Pareto |",
+                      "|---|---|---|---|---|---|---|---|"]
+            for load in dict.fromkeys((r["load"], r["b"]) for r in rows):
+                sub = [r for r in rows if (r["load"], r["b"]) == load]
+                flags = pareto([(abs(float(r["err_v"])), float(r["wall_s"])) for r in sub])
+                name = (f"self weight b = {float(load[1]):g}" if load[0] == "self_weight"
+                        else f"tip a = {float(load[1]):g}")
+                for r, f in sorted(zip(sub, flags), key=lambda t: float(t[0]["wall_s"])):
+                    same = [x for x in sub if x["cells_across"] == r["cells_across"]]
+                    ref = float(min(same, key=lambda x: float(x["tolerance"]))["v_over_L"])
+                    off = float(r["v_over_L"]) / ref - 1.0
+                    lines.append(f"| {name} | {r['cells_across']} across, tolerance {float(r['tolerance']):g} | "
+                                 f"{r['steps']} | {100 * float(r['err_v']):+.2f} % | {100 * off:+.3f} % | "
+                                 f"{100 * float(r['err_u']):+.1f} % | {float(r['wall_s']):.1f} s | "
+                                 f"{'**P**' if f else ''} |")
     if (DATA / "pd_free_fall.csv").exists():
         rows = _rows(DATA / "pd_free_fall.csv")
         lines += ["", "## SolverProjectivePeridynamics: free-falling block (`conserve_momentum`)", "",

@@ -1352,7 +1352,10 @@ class SolverProjectivePeridynamics(SolverBase, CouplerHooks):
                 Kinematic (mass 0) and attached particles stay where they are.
             iterations: cap on relaxation iterations.
             tolerance: stop when no particle moved more than ``tolerance`` spacings over the last
-                ``check_every`` iterations.
+                ``check_every`` iterations. The float32 round-off sets a floor under that motion that grows with
+                resolution (card 10 at 8 particles across: ~3.4e-4 spacings per 1,000 iterations while the tip
+                moved less than 2e-6 of the beam's length, so ``converged`` stayed False at the default); for
+                large bodies pass a looser tolerance or watch the quantity of interest through ``callback``.
             check_every: iterations between two convergence checks.
             callback: called after every check as ``callback(iterations_done, motion, positions)`` (motion in
                 spacings over the window, ``positions`` the current ``(n,)`` ``wp.vec3`` iterate, read-only), e.g.
