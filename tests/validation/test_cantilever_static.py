@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Card 10 (cantilever under self weight and under a tip load; Bisshopp & Drucker 1945, Mattiasson 1981; table copied into
-``newton_nonlocal/data/cantilever_elastica.csv``) through ``SolverProjectivePeridynamics.relax_static``: the static
-equilibrium of the discrete model, which the local/global iteration of ``step`` reaches too slowly on a slender
-beam to be checked in CI (docs/peridynamics.md).
+"""Card 10 (cantilever under self weight and under a tip load; Bisshopp & Drucker 1945, Mattiasson 1981; table
+copied into ``newton_nonlocal/data/cantilever_elastica.csv``) through ``SolverProjectivePeridynamics.relax_static``:
+the static equilibrium of the discrete model, which the local/global iteration of ``step`` reaches too slowly on a
+slender beam to be checked in CI (docs/peridynamics.md).
 
 Beam: ``scenes.cantilever`` (L = 0.2 m, 0.01 m square section, 3 clamped layers), 2 particles across (172
 particles; 4 in the large-deflection check), ``deviatoric_fraction = 0`` (the relaxation needs an energy; see
@@ -26,6 +26,17 @@ def _beam(b=1.0, cells=2, **kw):
 def _tip(c, q):
     """Tip deflection v/L and shortening u/L of the mean tip cross-section."""
     return c.tip_deflection(q)
+
+
+def _relax_within_large_band(c, m, s, st, load, param):
+    """Relax ``st`` and check card 10's large-deflection bands against the elastica row ``(load, param)``: v/L
+    within 5 %, u/L within 10 %."""
+    info = s.relax_static(st)
+    assert info["converged"], info
+    v, u = _tip(c, st.particle_q.numpy())
+    ref_v, ref_u, _ = elastica_reference(load)[param]
+    assert abs(v / ref_v - 1.0) < 0.05, v
+    assert abs(u / ref_u - 1.0) < 0.10, u
 
 
 def _bend(c, st, scale):
@@ -82,7 +93,8 @@ def test_relaxation_does_not_depend_on_the_start(relaxed):
 
 @pytest.mark.xfail(strict=True, reason=(
     "measured 2026-12-25 with relax_static (deviatoric_fraction 0): v/L = 0.1374 at 2 particles across "
-    "(+11.3 % against the elastica's 0.12347) and 0.1353 at 4 (+9.6 %), u/L +23 % / +20 %; the beam is too "
+    "(+11.3 % against the elastica's 0.12347) and 0.1353 at 4 (+9.6 %), u/L +23 % / +20 % (8 across on an H100: "
+    "+7.7 %, 2026-12-25); the beam is too "
     "soft in bending (a 4 x 4 bar is ~12 % too soft in tension, docs/peridynamics.md: the peridynamic skin "
     "effect, surface particles miss bonds). The card's band needs a skin correction that works for bending "
     "(Config.surface_correction overshoots). Earlier reports of +4.5 % at 4 across were a relaxation that had "
@@ -101,13 +113,7 @@ def test_card10_large_deflection_within_the_band():
     (+8.6 %); at 2 across +4.5 % / +10.1 % (``benchmarks/pd_cantilever.py --relax``). ~2-3 min on a 2-core CPU:
     a benchmark since 2026-12-25 (CI time); CI checks the band on the tip-loaded beam below."""
     c, m, s = _beam(b=10.0, cells=4)
-    st = m.state()
-    info = s.relax_static(st)
-    assert info["converged"], info
-    v, u = _tip(c, st.particle_q.numpy())
-    ref_v, ref_u, _ = elastica_reference("self_weight")[10.0]
-    assert abs(v / ref_v - 1.0) < 0.05, v
-    assert abs(u / ref_u - 1.0) < 0.10, u
+    _relax_within_large_band(c, m, s, m.state(), "self_weight", 10.0)
 
 
 def test_card10_tip_load_large_deflection_within_the_band():
@@ -122,12 +128,7 @@ def test_card10_tip_load_large_deflection_within_the_band():
     st = m.state()
     c.apply_tip_load(st)
     assert np.isclose(-st.particle_f.numpy()[:, 2].sum(), 5.0 * c.E * c.I / c.x_tip0**2, rtol=1e-5)
-    info = s.relax_static(st)
-    assert info["converged"], info
-    v, u = _tip(c, st.particle_q.numpy())
-    ref_v, ref_u, _ = elastica_reference("tip")[5.0]
-    assert abs(v / ref_v - 1.0) < 0.05, v
-    assert abs(u / ref_u - 1.0) < 0.10, u
+    _relax_within_large_band(c, m, s, st, "tip", 5.0)
 
 
 def test_relax_static_rejects_what_it_cannot_relax():
